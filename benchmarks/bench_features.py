@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Mapping
 from dataclasses import replace
 
 import numpy as np
@@ -32,7 +33,7 @@ from floorcal.classify.dataset import Dataset, DatasetLoader, LabelledSamples
 from floorcal.classify.features import FEATURE_SETS
 from floorcal.classify.train import Evaluation, FloorClassifierTrainer
 from floorcal.sim import MATERIAL_NAMES, SimConfig, simulate, single_floor_world
-from floorcal.sim.colour import BANDS, ColourSensorConfig
+from floorcal.sim.colour import BANDS, ColourSensorConfig, Material
 
 TRAIN_SEED = 1  # floor i (METHOD order) is driven with seed TRAIN_SEED + i
 VALIDATION_SEEDS = (11, 21)  # one validation drive per floor and base, seed base + i
@@ -62,10 +63,19 @@ def conditions(base: ColourSensorConfig) -> dict[str, dict[str, float]]:
     }
 
 
-def drive(material: str, seed: int, duration: float, colour: dict[str, float]) -> LabelledSamples:
+def drive(
+    material: str,
+    seed: int,
+    duration: float,
+    colour: dict[str, float],
+    materials: Mapping[str, Material] | None = None,
+) -> LabelledSamples:
     """The LED-on colour samples of a one-floor drive (lasers reduced to one beam: the
-    colour stream has its own seed stream, so it is the same as `floorcal simulate`'s)."""
+    colour stream has its own seed stream, so it is the same as `floorcal simulate`'s).
+    ``materials`` replaces the simulator's floor materials."""
     config = SimConfig.default()
+    if materials is not None:
+        config.materials = dict(materials)
     config.world = single_floor_world(config.world, material)
     config.duration = duration
     config.lasers = config.lasers[:1]
@@ -79,9 +89,16 @@ def drive(material: str, seed: int, duration: float, colour: dict[str, float]) -
     )
 
 
-def dataset(seeds: tuple[int, ...], duration: float, colour: dict[str, float]) -> Dataset:
+def dataset(
+    seeds: tuple[int, ...],
+    duration: float,
+    colour: dict[str, float],
+    materials: Mapping[str, Material] | None = None,
+) -> Dataset:
     samples = [
-        drive(m, base + i, duration, colour) for base in seeds for i, m in enumerate(MATERIAL_NAMES)
+        drive(m, base + i, duration, colour, materials)
+        for base in seeds
+        for i, m in enumerate(MATERIAL_NAMES)
     ]
     return DatasetLoader().from_samples(samples)
 

@@ -1,4 +1,4 @@
-"""Reproduce models/floor6.onnx, the default floor model, from simulated drives.
+"""Reproduce models/floor6.onnx and floor6.h, the default floor model, from simulated drives.
 
 Runs exactly these commands (docs/classifier.md), in-process:
 
@@ -9,6 +9,7 @@ Runs exactly these commands (docs/classifier.md), in-process:
     floorcal train LOGS/train_carpet1.mcap ... LOGS/train_blue_rubber.mcap \\
         --validate LOGS/valid_carpet1.mcap ... LOGS/valid_blue_rubber.mcap \\
         --out models/floor6.onnx --report LOGS/report --force
+    floorcal export models/floor6.onnx --force
 
 The floors are in the paper's order (class ids 0-5: carpet1, lino, carpet2,
 marble, carpet3, blue_rubber); every drive is 350 s (the simulator's default).
@@ -23,7 +24,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from floorcal.cli import classify, simulate, train
+from floorcal.cli import export, simulate, train
 from floorcal.sim import MATERIAL_NAMES
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -34,7 +35,7 @@ def floorcal(*argv: str) -> None:
     """One floorcal command line (built from the command modules' own parsers)."""
     parser = argparse.ArgumentParser(prog="floorcal")
     sub = parser.add_subparsers(dest="command")
-    for module in (simulate, train, classify):
+    for module in (simulate, train, export):
         module.register(sub)
     print("$ floorcal " + " ".join(argv), flush=True)
     args = parser.parse_args(list(argv))
@@ -65,6 +66,7 @@ def main() -> None:
             "train", *train_logs, "--validate", *valid_logs,
             "--out", str(args.out), "--report", str(logs / "report"), "--force",
         )  # fmt: skip
+        floorcal("export", str(args.out), "--force")
 
 
 if __name__ == "__main__":

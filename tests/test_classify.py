@@ -39,7 +39,12 @@ from floorcal.classify.onnx_model import (
 )
 from floorcal.classify.report import confusion_table, write_report
 from floorcal.classify.runtime import ClassifyError, LogClassifier
-from floorcal.classify.train import FloorClassifierTrainer, TrainError
+from floorcal.classify.train import (
+    FloorClassifierTrainer,
+    TrainError,
+    float_error_bound,
+    svm_pipeline,
+)
 from floorcal.cli import classify as classify_cmd
 from floorcal.cli import train as train_cmd
 from floorcal.log.mcap_io import read_session, write_session
@@ -282,6 +287,23 @@ def test_training_is_reproducible(data, trainer) -> None:
     np.testing.assert_array_equal(again.predict_ids(valid.rgbc), trainer.predict_ids(valid.rgbc))
 
 
+def test_ties_go_to_the_smallest_float32_error_bound(data, trainer) -> None:
+    train, _ = data
+    results = trainer.search_.cv_results_
+    scores = results["mean_test_score"]
+    tied = [p for p, score in zip(results["params"], scores, strict=True) if score == scores.max()]
+    features = trainer.feature_vectors(train.rgbc)
+    ids = np.array([trainer.labels_.index(str(label)) for label in train.labels])
+    bounds = {}
+    for params in tied:
+        svc = svm_pipeline().set_params(**params).fit(features, ids)[-1]
+        bounds[(params["svc__C"], params["svc__gamma"])] = float_error_bound(svc)
+    chosen = (trainer.best_params_["C"], trainer.best_params_["gamma"])
+    assert bounds[chosen] == pytest.approx(min(bounds.values()), rel=1e-9)
+    svc = trainer.pipeline_[-1]
+    assert float_error_bound(svc) == svc.n_support_.sum() * np.abs(svc.dual_coef_).sum()
+
+
 def test_training_progress_and_errors(data) -> None:
     train, _ = data
     calls: list[tuple[int, int]] = []
@@ -508,8 +530,10 @@ def test_committed_default_model() -> None:
     assert (model.window, model.step) == (25, 80)
     training = model.training
     assert training["support_vectors"] <= 200  # small enough for the ATmega328P
-    worst_recall = min(training["validation"]["recall"].values())
-    assert worst_recall >= 0.97  # see docs/classifier.md for the per-drive spread
+    validation = training["validation"]
+    # The target on the committed validation drive (docs/classifier.md).
+    assert min(validation["recall"].values()) >= 0.99
+    assert min(validation["precision"].values()) >= 0.99
     for i, floor in enumerate(FLOORS):
         session = one_floor(floor, 500 + i, duration=30.0)
         decisions = LogClassifier(model).decisions(session.colour, floor)

@@ -220,3 +220,23 @@ def test_rocking_adds_common_brightness_noise() -> None:
 def test_deterministic_for_a_seed() -> None:
     assert np.array_equal(drive("carpet2", seed=3).rgbc, drive("carpet2", seed=3).rgbc)
     assert not np.array_equal(drive("carpet2", seed=3).rgbc, drive("carpet2", seed=4).rgbc)
+
+
+def test_footprint_texture_is_the_disc_average_of_the_point_texture() -> None:
+    length, radius = 0.004, 0.006
+    point = TextureField(np.random.default_rng(3), length, waves=64)
+    seen = TextureField(np.random.default_rng(3), length, waves=64, footprint_radius=radius)
+    centres = np.random.default_rng(4).uniform(0.0, 1.0, size=(20, 2))
+    # Quadrature over the disc: polar grid, midpoint rule, area-weighted.
+    r_edges = np.linspace(0.0, radius, 61)
+    r = 0.5 * (r_edges[1:] + r_edges[:-1])
+    theta = np.linspace(0.0, 2 * np.pi, 181)[:-1]
+    rr, tt = np.meshgrid(r, theta)
+    offsets = np.stack([rr * np.cos(tt), rr * np.sin(tt)], axis=-1).reshape(-1, 2)
+    area = (rr * np.diff(r_edges)[None, :]).reshape(-1)
+    averaged = [np.sum(point(c + offsets) * area) / np.sum(area) for c in centres]
+    assert np.allclose(seen(centres), averaged, atol=2e-3)
+    # The footprint smooths: a 4 mm texture seen through a 6 mm disc keeps ~2/3 of its std.
+    spots = np.random.default_rng(5).uniform(0.0, 10.0, size=(20000, 2))
+    ratio = np.std(seen(spots)) / np.std(point(spots))
+    assert 0.5 < ratio < 0.8

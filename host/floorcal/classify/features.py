@@ -42,7 +42,7 @@ CHANNELS: Final[tuple[str, ...]] = ("red", "green", "blue", "clear")
 MIN_DENOMINATOR_HZ: Final[float] = 1.0
 """A normalising sum or clear value below this is taken as this (no division by 0)."""
 
-DEFAULT_FEATURES: Final[str] = "rgb/clear+logclear"
+DEFAULT_FEATURES: Final[str] = "rgb/clear+clear"
 """The measured best across lighting and height changes (docs/classifier.md)."""
 
 

@@ -10,7 +10,7 @@ The model's ``metadata_props`` say what the graph does not (the firmware export,
 :mod:`floorcal.classify.cexport`, reads the same keys):
 
 ``floorcal.labels``         JSON list of floor names; position k is class id k
-``floorcal.features``       feature definition, e.g. ``"rgb/clear+logclear"``
+``floorcal.features``       feature definition, e.g. ``"rgb/clear+clear"``
 ``floorcal.median_window``  median window the training data was filtered with
 ``floorcal.downsample_step`` down-sampling step
 ``floorcal.training``       JSON summary: C, gamma, CV accuracy, support vectors,

@@ -1,6 +1,6 @@
 """Training the floor classifier: an RBF SVM chosen by a cross-validated grid search.
 
-    trainer = FloorClassifierTrainer(features="rgb/clear+logclear")
+    trainer = FloorClassifierTrainer(features="rgb/clear+clear")
     trainer.fit(train.rgbc, train.labels)            # filtered channels, floor names
     evaluation = trainer.evaluate(valid.rgbc, valid.labels)
 
@@ -15,9 +15,17 @@ LIBSVM guide (Hsu, Chang & Lin) recommends. Two choices go beyond the guide:
   without shuffling: per class, ``cv`` contiguous stretches of the drive(s), in
   the data's (time) order -- each fold is validated on a part of the drive it
   has not seen, like a separate drive.
-- **Ties.** Several (C, gamma) often reach the same cross-validated accuracy;
-  among them the one with the fewest support vectors wins (the smallest model
-  for the firmware), then grid order (smaller C, then smaller gamma).
+- **Ties.** Several (C, gamma) often reach the same cross-validated accuracy
+  (82 of the 110 on the default floors, all at 100 %). Among them the model
+  with the smallest ``n_SV * sum |alpha_i|`` wins, then grid order (smaller C,
+  then smaller gamma). A pair score is a sum of up to ``n_SV`` kernel terms of
+  size ``|alpha_i| <= C``, and float32 summation (onnxruntime's kernel values,
+  the AVR, whose ``double`` is 32-bit) can be off by about ``n_SV * 2**-24 *
+  sum |alpha_i|``; the product is that bound, and it also favours few support
+  vectors (flash and time on the board). Preferring the fewest support vectors
+  alone picked C = 8192, gamma = 2**-7 on the default floors: 26 support
+  vectors but ``sum |alpha_i|`` = 11765, and 111 of 10,000 random points
+  within float32 rounding of a tie.
 
 Everything is deterministic: the same data and settings give the same model.
 Class ids are positions in :attr:`FloorClassifierTrainer.labels_` (order of
@@ -247,7 +255,7 @@ class FloorClassifierTrainer(ClassifierMixin, BaseEstimator):
         n_candidates = len(grid["svc__C"]) * len(grid["svc__gamma"])
         scorer = _ProgressScorer(n_candidates * self.cv, progress)
         search = GridSearchCV(
-            _pipeline(),
+            svm_pipeline(),
             grid,
             scoring=scorer if self.n_jobs in (None, 1) else "accuracy",
             cv=StratifiedKFold(n_splits=int(self.cv), shuffle=False),
@@ -261,14 +269,15 @@ class FloorClassifierTrainer(ClassifierMixin, BaseEstimator):
         scores = search.cv_results_["mean_test_score"]
         best = float(np.max(scores))
         tied = [i for i in range(len(scores)) if scores[i] >= best - 1e-12]
-        chosen: tuple[int, Pipeline] | None = None
-        for i in tied:  # fewest support vectors, then grid order
+        chosen: tuple[float, int, Pipeline] | None = None
+        for i in tied:  # smallest float32 error bound, then grid order
             params = search.cv_results_["params"][i]
-            model = _pipeline().set_params(**params).fit(F, ids)
-            if chosen is None or model[-1].n_support_.sum() < chosen[1][-1].n_support_.sum():
-                chosen = (i, model)
+            model = svm_pipeline().set_params(**params).fit(F, ids)
+            bound = float_error_bound(model[-1])
+            if chosen is None or bound < chosen[0] * (1.0 - 1e-9):
+                chosen = (bound, i, model)
         assert chosen is not None
-        index, pipeline = chosen
+        _, index, pipeline = chosen
         params = search.cv_results_["params"][index]
 
         self.labels_ = labels
@@ -341,5 +350,11 @@ class FloorClassifierTrainer(ClassifierMixin, BaseEstimator):
         return out
 
 
-def _pipeline() -> Pipeline:
+def float_error_bound(svc: SVC) -> float:
+    """``n_SV * sum |alpha_i|``: the float32 error of a pair score is at most ~2**-24 times this."""
+    return float(svc.n_support_.sum() * np.abs(svc.dual_coef_).sum())
+
+
+def svm_pipeline() -> Pipeline:
+    """An unfitted ``StandardScaler -> SVC(kernel="rbf")`` pipeline, the model being trained."""
     return Pipeline([("scaler", StandardScaler()), ("svc", SVC(kernel="rbf"))])

@@ -6,8 +6,8 @@ Per filter b (red, green, blue, clear) and sample, the converter's output is
 
 with ``s`` the S0/S1 scaling (2 %, 20 % or 100 %), ``W_b`` the response (Hz at
 100 %) to a white reflector at the mount height ``h0`` with the LEDs on,
-``rho_b(x)`` the floor reflectance under the sensor footprint at x (material
-mean x spatial texture, area-mixed across region boundaries), ``h`` the actual
+``rho_b(x)`` the floor reflectance averaged over the sensor's footprint at x
+(material mean x spatial texture, area-mixed across region boundaries), ``h`` the actual
 height (the robot rocks), ``d_led`` a slow LED brightness drift, ``A_b`` the
 ambient light leaking under the robot, ``F`` = 600 kHz the full scale. Gain and
 additive noise are added, then the host-side counter measures the frequency by
@@ -23,6 +23,7 @@ from types import MappingProxyType
 from typing import TYPE_CHECKING
 
 import numpy as np
+from scipy import special
 
 from floorcal.log.session import ColourSamples
 
@@ -43,9 +44,11 @@ class Material:
     red: float  # mean diffuse reflectance seen through the red filter, 0..1
     green: float
     blue: float
+    # Texture is a property of the floor, given at a point; the sensor sees its
+    # footprint average, which is smoother (TextureField).
     texture: float  # relative std of brightness texture (all bands together)
     chroma: float  # relative std of per-band colour texture (independent per band)
-    texture_length: float  # m, correlation length of the texture under the footprint
+    texture_length: float  # m, correlation length of the texture on the floor
 
     def reflectance(self, band: str) -> float:
         return float(getattr(self, band))
@@ -126,17 +129,33 @@ def ou_noise(rng: np.random.Generator, count: int, dt: float, tau: float, std: f
 class TextureField:
     """Stationary Gaussian random field with Gaussian correlation of length L.
 
-    Random Fourier features: sqrt(2/K) sum_k cos(w_k . x + p_k) with w_k ~ N(0, I/L^2),
-    so the same floor spot always reads the same, whatever path gets there.
+    Random Fourier features: sqrt(2/K) sum_k a_k cos(w_k . x + p_k) with
+    w_k ~ N(0, I/L^2), so the same floor spot always reads the same, whatever
+    path gets there. With ``footprint_radius`` R > 0 the field is the one the
+    diodes see: its mean over a disc of radius R around x. Averaging a plane
+    wave over a disc scales it by the Airy factor a_k = 2 J1(|w_k| R) / (|w_k| R),
+    so the average is exact and costs nothing; R = 0 gives the point field.
     """
 
-    def __init__(self, rng: np.random.Generator, length: float, waves: int) -> None:
+    def __init__(
+        self, rng: np.random.Generator, length: float, waves: int, footprint_radius: float = 0.0
+    ) -> None:
         self.wave = rng.standard_normal((waves, 2)) / length
         self.phase = rng.uniform(0.0, 2.0 * np.pi, waves)
-        self.amplitude = np.sqrt(2.0 / waves)
+        self.amplitude = np.sqrt(2.0 / waves) * disc_average_factor(
+            np.linalg.norm(self.wave, axis=1) * footprint_radius
+        )
 
     def __call__(self, points: np.ndarray) -> np.ndarray:
-        return self.amplitude * np.cos(points @ self.wave.T + self.phase).sum(axis=1)
+        # Row-wise sum, not a BLAS matvec: one spot reads the same in any batch.
+        return (np.cos(points @ self.wave.T + self.phase) * self.amplitude).sum(axis=1)
+
+
+def disc_average_factor(kr: np.ndarray) -> np.ndarray:
+    """2 J1(kr) / kr: the mean of cos(k . x) over a unit-weight disc of radius r, per kr."""
+    kr = np.asarray(kr, dtype=np.float64)
+    safe = np.where(kr > 1e-8, kr, 1.0)
+    return np.where(kr > 1e-8, 2.0 * special.j1(safe) / safe, 1.0)
 
 
 @dataclass
@@ -146,15 +165,19 @@ class _MaterialTexture:
 
 
 def make_textures(
-    rng: np.random.Generator, materials: Mapping[str, Material], waves: int
+    rng: np.random.Generator,
+    materials: Mapping[str, Material],
+    waves: int,
+    footprint_radius: float,
 ) -> dict[str, _MaterialTexture]:
-    """One texture per material; drawn for all six in a fixed order (stable streams)."""
+    """One texture per material, as seen through the footprint; drawn for all six
+    in a fixed order (stable streams)."""
     textures = {}
     for name in MATERIAL_NAMES:
-        material = materials[name]
+        length = materials[name].texture_length
         textures[name] = _MaterialTexture(
-            brightness=TextureField(rng, material.texture_length, waves),
-            chroma={b: TextureField(rng, material.texture_length, waves) for b in BANDS[:3]},
+            brightness=TextureField(rng, length, waves, footprint_radius),
+            chroma={b: TextureField(rng, length, waves, footprint_radius) for b in BANDS[:3]},
         )
     return textures
 
@@ -238,7 +261,7 @@ def simulate_colour(
     if config.stamp_jitter_s > 0:
         jitter = rng.normal(0.0, config.stamp_jitter_s, count)
         set_start = set_start + np.clip(jitter, -period / 4, period / 4)
-    textures = make_textures(rng, materials, config.texture_waves)
+    textures = make_textures(rng, materials, config.texture_waves, config.footprint_radius)
     height = config.mount_height + ou_noise(
         rng, count, period, config.height_time_constant_s, config.height_std
     )
