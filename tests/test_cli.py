@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -89,3 +90,33 @@ def test_info_on_a_corrupt_log(tmp_path: Path) -> None:
     r = run_cli("info", str(bad))
     assert r.returncode == 1 and "truncated or corrupt" in r.stderr
     assert "Traceback" not in r.stderr
+
+
+def test_demo_classifies_the_floors_then_calibrates(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "demo"
+    quick = ["--preset", "paper", "--set", "generations=3", "--set", "swarm_size=8", "--quiet"]
+    assert main(["demo", "--out", str(out), *quick]) == 0
+    log = read_session(out / "demo.mcap")
+    assert log.info["classifier_model"] == "floor6"  # the built-in model wrote /floor/class
+    assert log.floor_class is not None and set(log.floor_class.labels) == {"carpet1", "blue_rubber"}
+    err = " ".join(capsys.readouterr().err.split())
+    shown = re.search(r"([\d.]+) % equal to the true floor", err)
+    assert shown is not None and float(shown.group(1)) >= 99.0
+    assert (out / "calibration.json").exists() and (out / "map.png").exists()
+
+    truth = tmp_path / "truth"
+    assert main(["demo", "--out", str(truth), "--true-floors", *quick]) == 0
+    assert "classifier_model" not in read_session(truth / "demo.mcap").info
+
+
+def test_classify_uses_the_built_in_model_by_default(tmp_path: Path) -> None:
+    from floorcal.classify import DEFAULT_MODEL
+
+    committed = Path(__file__).resolve().parents[1] / "models" / "floor6.onnx"
+    assert DEFAULT_MODEL.read_bytes() == committed.read_bytes()
+    log, out = tmp_path / "s.mcap", tmp_path / "c.mcap"
+    assert main(["simulate", "--out", str(log), "--duration", "20", "--seed", "4"]) == 0
+    assert main(["classify", str(log), "--out", str(out)]) == 0
+    assert read_session(out).info["classifier_model"] == "floor6"

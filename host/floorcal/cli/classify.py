@@ -7,6 +7,7 @@ from pathlib import Path
 
 from rich.console import Console
 
+from floorcal.classify import DEFAULT_MODEL
 from floorcal.classify.runtime import ClassifyError, LogClassifier
 from floorcal.cli.args import refuse_to_replace
 
@@ -22,7 +23,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         ),
     )
     p.add_argument("log", metavar="LOG.mcap", help="session log with /floor/colour")
-    p.add_argument("--model", required=True, metavar="M.onnx", help="floor model")
+    p.add_argument(
+        "--model",
+        default=str(DEFAULT_MODEL),
+        metavar="M.onnx",
+        help="floor model (default: the built-in six-floor model, models/floor6.onnx)",
+    )
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--out", metavar="NEW.mcap", help="write the classified log here")
     where.add_argument("--in-place", action="store_true", help="replace LOG.mcap itself")

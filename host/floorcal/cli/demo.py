@@ -1,4 +1,5 @@
-"""``floorcal demo``: simulate a paper-like drive, calibrate it, compare with the truth."""
+"""``floorcal demo``: simulate a paper-like drive, classify its floors, calibrate it, compare
+with the truth."""
 
 from __future__ import annotations
 
@@ -8,6 +9,8 @@ from pathlib import Path
 from rich.console import Console
 
 from floorcal.calib.report import write_calibration
+from floorcal.classify import DEFAULT_MODEL
+from floorcal.classify.runtime import LogClassifier
 from floorcal.cli.calibrate import add_calibration_options, calibrate_session, show_result
 from floorcal.cli.simulate import summary
 from floorcal.log.mcap_io import write_session
@@ -17,16 +20,23 @@ from floorcal.sim import SimConfig, simulate
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "demo",
-        help="simulate a paper-like drive, calibrate it and show the result against the truth",
+        help="simulate a paper-like drive, classify its floors, calibrate it and show the result "
+        "against the truth",
         description=(
-            "Simulate a 350 s drive of the built-in robot (two floors, two lasers), calibrate "
-            "it, and print every parameter against the simulator's truth. No hardware, no "
-            "network. Writes the log and the calibration outputs to DIR (its demo files are "
-            "replaced on every run)."
+            "Simulate a 350 s drive of the built-in robot (two floors, two lasers), classify "
+            "its floors from the colour sensor with the built-in model (as floorcal classify), "
+            "calibrate it, and print every parameter against the simulator's truth. No "
+            "hardware, no network. Writes the log and the calibration outputs to DIR (its "
+            "demo files are replaced on every run)."
         ),
     )
     p.add_argument("--out", default="floorcal-demo", metavar="DIR", help="(default %(default)s)")
     p.add_argument("--sim-seed", type=int, default=1, help="simulator seed (default %(default)s)")
+    p.add_argument(
+        "--true-floors",
+        action="store_true",
+        help="keep the simulator's true /floor/class instead of classifying the colour sensor",
+    )
     add_calibration_options(p)
     p.set_defaults(func=run)
 
@@ -40,6 +50,15 @@ def run(args: argparse.Namespace) -> int:
         log = out / "demo.mcap"
         write_session(log, session)
     console.print(f"simulated {log}: {summary(session)}")
+    if not args.true_floors:
+        classified = LogClassifier(DEFAULT_MODEL).classify_log(log, in_place=True)
+        session.floor_class = classified.decisions
+        agreement = classified.previous_agreement
+        console.print(
+            f"classified the floors of {log}: {len(classified.decisions)} decisions by the "
+            f"built-in model"
+            + ("" if agreement is None else f", {100 * agreement:.1f} % equal to the true floor")
+        )
     result = calibrate_session(session, str(log), args, None, console)
     written = write_calibration(result, out, truth=session.truth)
     show_result(result, Console(), session.truth)
