@@ -21,7 +21,17 @@ from floorcal.classify.dataset import load_dataset
 from floorcal.classify.onnx_model import OnnxFloorClassifier
 from floorcal.log.mcap_io import write_session
 from floorcal.sim import MATERIAL_NAMES, SimConfig, simulate, single_floor_world
-from test_svm_c import HAVE_GCC, _host_classify, _ort_labels_and_scores
+from test_svm_c import (
+    HAVE_GCC,
+    HAVE_SIMAVR,
+    MARGIN_EPS,
+    N_AVR_POINTS,
+    _avr_classify,
+    _host_classify,
+    _near,
+    _ort_labels_and_scores,
+    pair_scale,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL = ROOT / "models" / "floor6.onnx"
@@ -82,3 +92,46 @@ def test_export_command_writes_the_header_and_keeps_an_existing_one(tmp_path: Pa
     out.write_text("mine")
     assert main(["export", str(MODEL), "--out", str(out), "--no-size-check"]) == 1
     assert out.read_text() == "mine"
+
+
+def _default_model_points(drive_vectors: np.ndarray) -> tuple[onnx.ModelProto, np.ndarray]:
+    """The drive's vectors plus 10,000 random points (scaler mean +- 3 std), float32."""
+    model = onnx.load(MODEL)
+    params = read_svm_params(model)
+    rng = np.random.default_rng(1)
+    mean = params.scaler_offset.astype(np.float64)
+    std = 1.0 / params.scaler_scale.astype(np.float64)
+    random = rng.uniform(mean - 3 * std, mean + 3 * std, (10_000, params.n_features))
+    return model, np.concatenate([drive_vectors, random]).astype(np.float32)
+
+
+def _check_float_build(
+    model: onnx.ModelProto, x: np.ndarray, index: np.ndarray, sums: np.ndarray
+) -> None:
+    """Float arithmetic may relabel only points within MARGIN_EPS of a tie; those are few."""
+    params = read_svm_params(model)
+    labels, scores = _ort_labels_and_scores(model, x)
+    scale = pair_scale(model, x)
+    near = _near(scores, scale)
+    names = params.class_ids if labels.dtype.kind in "iu" else params.labels
+    differ = np.array(names)[index] != labels
+    assert not (differ & ~near).any()
+    assert np.all(np.abs(sums.astype(np.float64) - scores) <= MARGIN_EPS * scale)
+    assert near.sum() <= 0.001 * len(x)  # "next to none": the tie rule keeps the model tame
+
+
+def test_float_accumulator_agrees_except_at_ties(drive_vectors: np.ndarray, tmp_path: Path) -> None:
+    model, x = _default_model_points(drive_vectors)
+    index, sums = _host_classify(HEADER.read_text(encoding="utf-8"), x, tmp_path, float_acc=True)
+    _check_float_build(model, x, index, sums)
+
+
+@pytest.mark.skipif(not HAVE_SIMAVR, reason="avr-gcc or simavr not installed")
+def test_avr_build_of_the_default_model_in_simavr(
+    drive_vectors: np.ndarray, tmp_path: Path
+) -> None:
+    model, x = _default_model_points(drive_vectors)
+    pick = np.random.default_rng(2).choice(len(x), N_AVR_POINTS, replace=False)
+    x = x[np.sort(pick)]
+    index, sums = _avr_classify(HEADER.read_text(encoding="utf-8"), x, tmp_path)
+    _check_float_build(model, x, index, sums)

@@ -370,23 +370,19 @@ int main(void)
 """
 
 
-@pytest.mark.skipif(not HAVE_SIMAVR, reason="avr-gcc or simavr not installed")
-def test_avr_build_matches_onnxruntime_in_simavr(exported: Exported, tmp_path: Path) -> None:
-    rng = np.random.default_rng(11)
-    pick = rng.choice(len(exported.x_random), N_AVR_POINTS // 2, replace=False)
-    pick_val = rng.choice(len(exported.x_val), N_AVR_POINTS // 2, replace=False)
-    x = np.concatenate([exported.x_random[pick], exported.x_val[pick_val]])
+def _avr_classify(header: str, x: np.ndarray, tmp: Path) -> tuple[np.ndarray, np.ndarray]:
+    """The AVR build (avr-gcc -Os, float arithmetic) run in simavr: class index and pair sums."""
     rows = ",\n".join(
         "{" + ", ".join(f"0x{v:08x}UL" for v in row) + "}" for row in x.view(np.uint32)
     )
-    (tmp_path / "points.h").write_text(
+    (tmp / "points.h").write_text(
         f"#define N_POINTS {len(x)}u\n"
         f"static const uint32_t points[N_POINTS][{x.shape[1]}] PROGMEM = {{\n{rows}\n}};\n",
         encoding="utf-8",
     )
-    (tmp_path / "model.h").write_text(exported.header, encoding="utf-8")
-    (tmp_path / "main.c").write_text(AVR_DRIVER, encoding="utf-8")
-    elf = tmp_path / "avr.elf"
+    (tmp / "model.h").write_text(header, encoding="utf-8")
+    (tmp / "main.c").write_text(AVR_DRIVER, encoding="utf-8")
+    elf = tmp / "avr.elf"
     subprocess.run(
         [
             "avr-gcc",
@@ -397,8 +393,8 @@ def test_avr_build_matches_onnxruntime_in_simavr(exported: Exported, tmp_path: P
             "-Wextra",
             "-Werror",
             f"-I{FIRMWARE}",
-            f"-I{tmp_path}",
-            str(tmp_path / "main.c"),
+            f"-I{tmp}",
+            str(tmp / "main.c"),
             str(FIRMWARE / "svm.c"),
             "-lm",
             "-o",
@@ -419,6 +415,16 @@ def test_avr_build_matches_onnxruntime_in_simavr(exported: Exported, tmp_path: P
     index = np.array([int(c, 16) for c, _ in found])
     sums = np.array([[int(t, 16) for t in s.split()] for _, s in found], dtype=np.uint32)
     sums = sums.view(np.float32)
+    return index, sums
+
+
+@pytest.mark.skipif(not HAVE_SIMAVR, reason="avr-gcc or simavr not installed")
+def test_avr_build_matches_onnxruntime_in_simavr(exported: Exported, tmp_path: Path) -> None:
+    rng = np.random.default_rng(11)
+    pick = rng.choice(len(exported.x_random), N_AVR_POINTS // 2, replace=False)
+    pick_val = rng.choice(len(exported.x_val), N_AVR_POINTS // 2, replace=False)
+    x = np.concatenate([exported.x_random[pick], exported.x_val[pick_val]])
+    index, sums = _avr_classify(exported.header, x, tmp_path)
 
     labels, scores = _ort_labels_and_scores(exported.model, x)
     scale = pair_scale(exported.model, x)
