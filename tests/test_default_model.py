@@ -63,23 +63,28 @@ def drive_vectors(tmp_path_factory: pytest.TempPathFactory) -> np.ndarray:
     return model.feature_vectors(data.rgbc)
 
 
-def test_c_labels_equal_onnxruntime_on_a_drive_and_random_points(
-    drive_vectors: np.ndarray, tmp_path: Path
-) -> None:
+def _default_model_points(drive_vectors: np.ndarray) -> tuple[onnx.ModelProto, np.ndarray]:
+    """The drive's vectors plus 10,000 random points (scaler mean +- 3 std), float32."""
     model = onnx.load(MODEL)
     params = read_svm_params(model)
-    rng = np.random.default_rng(0)
+    rng = np.random.default_rng(1)
     mean = params.scaler_offset.astype(np.float64)
     std = 1.0 / params.scaler_scale.astype(np.float64)
     random = rng.uniform(mean - 3 * std, mean + 3 * std, (10_000, params.n_features))
-    header = HEADER.read_text(encoding="utf-8")
-    for x in (drive_vectors.astype(np.float32), random.astype(np.float32)):
-        labels, scores = _ort_labels_and_scores(model, x)
-        index, sums = _host_classify(header, x, tmp_path, float_acc=False)
-        # The model's label output is the class id (position in floorcal.labels).
-        names = params.class_ids if labels.dtype.kind in "iu" else params.labels
-        assert np.array_equal(np.array(names)[index], labels)
-        assert np.array_equal(sums.astype(np.float32), scores)
+    return model, np.concatenate([drive_vectors, random]).astype(np.float32)
+
+
+def test_c_labels_equal_onnxruntime_on_a_drive_and_random_points(
+    drive_vectors: np.ndarray, tmp_path: Path
+) -> None:
+    model, x = _default_model_points(drive_vectors)
+    params = read_svm_params(model)
+    labels, scores = _ort_labels_and_scores(model, x)
+    index, sums = _host_classify(HEADER.read_text(encoding="utf-8"), x, tmp_path, float_acc=False)
+    # The model's label output is the class id (position in floorcal.labels).
+    names = params.class_ids if labels.dtype.kind in "iu" else params.labels
+    assert np.array_equal(np.array(names)[index], labels)
+    assert np.array_equal(sums.astype(np.float32), scores)
     assert len(drive_vectors) >= 6 * 5  # every floor contributed vectors
 
 
@@ -92,17 +97,6 @@ def test_export_command_writes_the_header_and_keeps_an_existing_one(tmp_path: Pa
     out.write_text("mine")
     assert main(["export", str(MODEL), "--out", str(out), "--no-size-check"]) == 1
     assert out.read_text() == "mine"
-
-
-def _default_model_points(drive_vectors: np.ndarray) -> tuple[onnx.ModelProto, np.ndarray]:
-    """The drive's vectors plus 10,000 random points (scaler mean +- 3 std), float32."""
-    model = onnx.load(MODEL)
-    params = read_svm_params(model)
-    rng = np.random.default_rng(1)
-    mean = params.scaler_offset.astype(np.float64)
-    std = 1.0 / params.scaler_scale.astype(np.float64)
-    random = rng.uniform(mean - 3 * std, mean + 3 * std, (10_000, params.n_features))
-    return model, np.concatenate([drive_vectors, random]).astype(np.float32)
 
 
 def _check_float_build(
