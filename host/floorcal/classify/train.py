@@ -15,17 +15,15 @@ LIBSVM guide (Hsu, Chang & Lin) recommends. Two choices go beyond the guide:
   without shuffling: per class, ``cv`` contiguous stretches of the drive(s), in
   the data's (time) order -- each fold is validated on a part of the drive it
   has not seen, like a separate drive.
-- **Ties.** Several (C, gamma) often reach the same cross-validated accuracy
-  (82 of the 110 on the default floors, all at 100 %). Among them the model
-  with the smallest ``n_SV * sum |alpha_i|`` wins, then grid order (smaller C,
-  then smaller gamma). A pair score is a sum of up to ``n_SV`` kernel terms of
-  size ``|alpha_i| <= C``, and float32 summation (onnxruntime's kernel values,
-  the AVR, whose ``double`` is 32-bit) can be off by about ``n_SV * 2**-24 *
-  sum |alpha_i|``; the product is that bound, and it also favours few support
-  vectors (flash and time on the board). Preferring the fewest support vectors
-  alone picked C = 8192, gamma = 2**-7 on the default floors: 26 support
-  vectors but ``sum |alpha_i|`` = 11765, and 111 of 10,000 random points
-  within float32 rounding of a tie.
+- **Ties.** Several (C, gamma) often reach the same cross-validated accuracy.
+  Among them the model with the smallest ``n_SV * sum |alpha_i|``
+  (:func:`float_error_bound`) wins, then grid order (smaller C, then smaller
+  gamma). A pair score is a sum of up to ``n_SV`` kernel terms of size
+  ``|alpha_i| <= C`` that cancel to about 1, and float32 summation
+  (onnxruntime's kernel values; the AVR, whose ``double`` is 32-bit) can be off
+  by about ``n_SV * 2**-24 * sum |alpha_i|``: the product is that bound, and it
+  also favours few support vectors (flash and time on the board). The
+  measurements behind the rule are in docs/classifier.md ("Ties").
 
 Everything is deterministic: the same data and settings give the same model.
 Class ids are positions in :attr:`FloorClassifierTrainer.labels_` (order of
