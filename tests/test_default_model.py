@@ -25,6 +25,7 @@ from test_svm_c import (
     HAVE_GCC,
     HAVE_SIMAVR,
     MARGIN_EPS,
+    MAX_NEAR_FRACTION,
     N_AVR_POINTS,
     _avr_classify,
     _host_classify,
@@ -111,7 +112,7 @@ def _check_float_build(
     differ = np.array(names)[index] != labels
     assert not (differ & ~near).any()
     assert np.all(np.abs(sums.astype(np.float64) - scores) <= MARGIN_EPS * scale)
-    assert near.sum() <= 0.001 * len(x)  # "next to none": the tie rule keeps the model tame
+    assert near.sum() <= MAX_NEAR_FRACTION * len(x)  # the tie rule keeps the model tame
 
 
 def test_float_accumulator_agrees_except_at_ties(drive_vectors: np.ndarray, tmp_path: Path) -> None:

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cbuild import FIRMWARE, build_c
 from floorcal.classify.preprocess import (
     DEFAULT_STEP,
     DEFAULT_WINDOW,
@@ -30,10 +31,8 @@ from floorcal.errors import FloorcalError
 
 ROOT = Path(__file__).resolve().parents[1]
 VECTORS = ROOT / "tests" / "data" / "preprocess_vectors.json"
-FIRMWARE = ROOT / "firmware" / "lib" / "floorclass"
 UINT32_MAX = 2**32 - 1
 C_MAX_WINDOW = 25  # FLOORCLASS_MAX_WINDOW's default in preprocess.h
-STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]
 
 
 def naive_preprocess(x: list[int], window: int, step: int) -> list[int]:
@@ -239,17 +238,11 @@ int main(void)
 
 
 def _run_c(cases: list[tuple[int, int, list[int]]], tmp_path: Path) -> list[str]:
-    gcc = shutil.which("gcc")
-    if gcc is None:
+    if shutil.which("gcc") is None:
         pytest.skip("gcc not installed")
     src = tmp_path / "pre_driver.c"
     src.write_text(C_DRIVER, encoding="utf-8")
-    exe = tmp_path / "pre_driver"
-    subprocess.run(
-        [gcc, *STRICT, f"-I{FIRMWARE}", str(src), str(FIRMWARE / "preprocess.c"), "-o", str(exe)],
-        check=True,
-        capture_output=True,
-    )
+    exe = build_c(tmp_path / "pre_driver", [src, FIRMWARE / "preprocess.c"])
     lines = [str(len(cases))]
     lines += [" ".join(map(str, (w, s, len(x), *x))) for w, s, x in cases]
     out = subprocess.run(

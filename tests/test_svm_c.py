@@ -38,6 +38,7 @@ from sklearn.pipeline import Pipeline
 from sklearn.preprocessing import StandardScaler
 from sklearn.svm import SVC
 
+from cbuild import FIRMWARE, build_c
 from floorcal.classify import cexport
 from floorcal.classify.cexport import (
     ExportError,
@@ -49,9 +50,6 @@ from floorcal.classify.cexport import (
     read_svm_params,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
-FIRMWARE = ROOT / "firmware" / "lib" / "floorclass"
-STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]
 MARGIN_EPS = 1e-5
 MAX_NEAR_FRACTION = 1e-3  # "next to none": at most 0.1 % of the random points
 N_RANDOM = 10_000
@@ -201,22 +199,11 @@ def _host_classify(
     (tmp / "model.h").write_text(header, encoding="utf-8")
     (tmp / "driver.c").write_text(HOST_DRIVER, encoding="utf-8")
     exe = tmp / ("driver_float" if float_acc else "driver_double")
-    subprocess.run(
-        [
-            "gcc",
-            *STRICT,
-            f"-DFC_SVM_ACC_FLOAT={int(float_acc)}",
-            f"-I{FIRMWARE}",
-            f"-I{tmp}",
-            str(tmp / "driver.c"),
-            str(FIRMWARE / "svm.c"),
-            "-lm",
-            "-o",
-            str(exe),
-        ],
-        check=True,
-        capture_output=True,
-        text=True,
+    build_c(
+        exe,
+        [tmp / "driver.c", FIRMWARE / "svm.c"],
+        includes=[tmp],
+        defines=[f"FC_SVM_ACC_FLOAT={int(float_acc)}"],
     )
     bits = np.ascontiguousarray(x, dtype=np.float32).view(np.uint32)
     stdin = f"{len(x)}\n" + "\n".join(" ".join(f"{v:08x}" for v in row) for row in bits) + "\n"
@@ -383,27 +370,7 @@ def _avr_classify(header: str, x: np.ndarray, tmp: Path) -> tuple[np.ndarray, np
     (tmp / "model.h").write_text(header, encoding="utf-8")
     (tmp / "main.c").write_text(AVR_DRIVER, encoding="utf-8")
     elf = tmp / "avr.elf"
-    subprocess.run(
-        [
-            "avr-gcc",
-            "-mmcu=atmega328p",
-            "-Os",
-            "-std=c99",
-            "-Wall",
-            "-Wextra",
-            "-Werror",
-            f"-I{FIRMWARE}",
-            f"-I{tmp}",
-            str(tmp / "main.c"),
-            str(FIRMWARE / "svm.c"),
-            "-lm",
-            "-o",
-            str(elf),
-        ],
-        check=True,
-        capture_output=True,
-        text=True,
-    )
+    build_c(elf, [tmp / "main.c", FIRMWARE / "svm.c"], avr=True, includes=[tmp])
     run = subprocess.run(
         ["simavr", "-m", "atmega328p", "-f", "16000000", str(elf)],
         capture_output=True,

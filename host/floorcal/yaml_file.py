@@ -7,7 +7,7 @@ from typing import Any
 
 import yaml
 
-from floorcal.errors import FloorcalError
+from floorcal.errors import FloorcalError, os_reason
 
 
 def read_yaml(path: str | Path, error: type[FloorcalError], what: str) -> Any:
@@ -15,10 +15,8 @@ def read_yaml(path: str | Path, error: type[FloorcalError], what: str) -> Any:
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise error(f"{path}: cannot read {what}: no such file") from None
     except OSError as exc:
-        raise error(f"{path}: cannot read {what}: {exc.strerror or exc}") from None
+        raise error(f"{path}: cannot read {what}: {os_reason(exc)}") from None
     except UnicodeDecodeError:
         raise error(f"{path}: {what} is not UTF-8 text") from None
     try:

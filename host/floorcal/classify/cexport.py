@@ -49,7 +49,7 @@ from floorcal.classify.preprocess import (
     PreprocessError,
     check_parameters,
 )
-from floorcal.errors import FloorcalError
+from floorcal.errors import FloorcalError, os_reason
 
 # ---- metadata keys shared with the training/export side --------------------
 META_LABELS: Final[str] = "floorcal.labels"
@@ -157,7 +157,7 @@ def _load(onnx_path_or_model: str | Path | onnx.ModelProto) -> tuple[onnx.ModelP
     try:
         data = path.read_bytes()
     except OSError as exc:
-        raise ExportError(f"{path}: cannot read ONNX model: {exc.strerror or exc}") from exc
+        raise ExportError(f"{path}: cannot read ONNX model: {os_reason(exc)}") from None
     try:
         model = onnx.load_from_string(data)
     except Exception as exc:  # onnx raises DecodeError and others

@@ -39,7 +39,7 @@ from floorcal.classify.preprocess import (
     n_outputs,
     preprocess,
 )
-from floorcal.errors import FloorcalError
+from floorcal.errors import FloorcalError, os_reason
 from floorcal.log.mcap_io import read_session
 from floorcal.log.schemas import CLASS_TOPIC, COLOUR_TOPIC
 
@@ -268,10 +268,10 @@ def read_csv(path: str | os.PathLike[str], label: str | None = None) -> Labelled
     try:
         with open(path, newline="", encoding="utf-8") as stream:
             rows = list(csv.reader(stream))
-    except FileNotFoundError:
-        raise DatasetError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise DatasetError(f"{path}: cannot read CSV ({err})") from None
+    except OSError as err:
+        raise DatasetError(f"{path}: cannot read CSV: {os_reason(err)}") from None
+    except UnicodeDecodeError:
+        raise DatasetError(f"{path}: cannot read CSV: not UTF-8 text") from None
     except csv.Error as err:
         raise DatasetError(f"{path}: not a CSV file ({err})") from None
     rows = [r for r in rows if any(cell.strip() for cell in r)]

@@ -40,7 +40,7 @@ from floorcal.classify.cexport import (
 from floorcal.classify.features import FEATURE_SETS, feature_count, features
 from floorcal.classify.preprocess import PreprocessError, n_outputs
 from floorcal.classify.train import FloorClassifierTrainer
-from floorcal.errors import FloorcalError
+from floorcal.errors import FloorcalError, os_reason
 
 META_TRAINING = "floorcal.training"
 INPUT_NAME = "features"
@@ -129,12 +129,8 @@ class OnnxFloorClassifier:
         where = f"model {self.path}"
         try:
             data = self.path.read_bytes()
-        except FileNotFoundError:
-            raise ModelError(f"Could not read {where}: no such file") from None
-        except IsADirectoryError:
-            raise ModelError(f"Could not read {where}: it is a directory") from None
         except OSError as err:
-            raise ModelError(f"Could not read {where}: {err.strerror}") from None
+            raise ModelError(f"Could not read {where}: {os_reason(err)}") from None
         self.sha256 = hashlib.sha256(data).hexdigest()
         try:
             model = onnx.load_model_from_string(data)

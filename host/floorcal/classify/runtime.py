@@ -31,7 +31,7 @@ from floorcal.log.schemas import (
     CLASS_TOPIC,
     COLOUR_TOPIC,
 )
-from floorcal.log.session import ColourSamples, FloorClasses
+from floorcal.log.session import ColourSamples, FloorClasses, Session
 
 RANGE_FACTOR = 4.0
 """A feature vector is out of the model's range when a feature lies beyond the
@@ -63,6 +63,25 @@ class LogClassifier:
 
     def __init__(self, model: OnnxFloorClassifier | str | os.PathLike[str]) -> None:
         self.model = model if isinstance(model, OnnxFloorClassifier) else OnnxFloorClassifier(model)
+
+    @property
+    def provenance(self) -> dict[str, str]:
+        """The ``floorcal.session`` metadata entries naming the model that classified a log."""
+        return {
+            "classifier": "floorcal classify",
+            "classifier_model": self.model.name,
+            "classifier_model_sha256": self.model.sha256,
+            "classifier_features": self.model.features,
+        }
+
+    def classify_session(self, session: Session, source: str = "session") -> float | None:
+        """Replace ``session.floor_class`` by the model's decisions, in memory, and record the
+        model in ``session.info``; returns the agreement with the replaced decisions."""
+        decisions = self.decisions(session.colour, source)
+        agreement = floor_agreement(session.floor_class, decisions)
+        session.floor_class = decisions
+        session.info.update(self.provenance)
+        return agreement
 
     def decisions(self, colour: ColourSamples | None, source: str = "log") -> FloorClasses:
         """Floor decisions from ``/floor/colour`` samples (one-line errors name ``source``)."""
@@ -129,21 +148,17 @@ class LogClassifier:
         dest = log if in_place else Path(out)  # type: ignore[arg-type]
         session = read_session(log, topics=[COLOUR_TOPIC, CLASS_TOPIC])
         decisions = self.decisions(session.colour, str(log))
-        agreement = _agreement(session.floor_class, decisions)
-        info = {
-            "classifier": "floorcal classify",
-            "classifier_model": self.model.name,
-            "classifier_model_sha256": self.model.sha256,
-            "classifier_features": self.model.features,
-        }
+        agreement = floor_agreement(session.floor_class, decisions)
         try:
-            rewrite_floor_class(log, dest, decisions, info)
+            rewrite_floor_class(log, dest, decisions, self.provenance)
         except OSError as err:
             raise ClassifyError(f"Could not write log {dest}: {err.strerror or err}") from None
         return ClassifyResult(decisions, int(np.sum(session.colour.leds_on)), dest, agreement)
 
 
-def _agreement(previous: FloorClasses | None, new: FloorClasses) -> float | None:
+def floor_agreement(previous: FloorClasses | None, new: FloorClasses) -> float | None:
+    """Fraction of ``new`` decisions equal to the ``previous`` decision in force at their
+    stamps (None when there is nothing to compare)."""
     if previous is None or len(previous) == 0 or len(new) == 0:
         return None
     order = np.argsort(previous.stamps, kind="stable")

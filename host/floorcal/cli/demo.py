@@ -44,19 +44,18 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     console = Console(stderr=True)
+    log = out / "demo.mcap"
+    agreement: float | None = None
     with console.status("simulating a 350 s drive ..."):
         session = simulate(SimConfig.default(), seed=args.sim_seed)
+        if not args.true_floors:  # as floorcal classify would, before the log is written
+            agreement = LogClassifier(DEFAULT_MODEL).classify_session(session, "the demo drive")
         out.mkdir(parents=True, exist_ok=True)
-        log = out / "demo.mcap"
         write_session(log, session)
     console.print(f"simulated {log}: {summary(session)}")
-    if not args.true_floors:
-        classified = LogClassifier(DEFAULT_MODEL).classify_log(log, in_place=True)
-        session.floor_class = classified.decisions
-        agreement = classified.previous_agreement
+    if not args.true_floors and session.floor_class is not None:
         console.print(
-            f"classified the floors of {log}: {len(classified.decisions)} decisions by the "
-            f"built-in model"
+            f"classified its floors: {len(session.floor_class)} decisions by the built-in model"
             + ("" if agreement is None else f", {100 * agreement:.1f} % equal to the true floor")
         )
     result = calibrate_session(session, str(log), args, None, console)

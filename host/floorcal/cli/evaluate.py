@@ -18,6 +18,7 @@ from floorcal.calib.config import (
 from floorcal.calib.engine import evaluate_params
 from floorcal.calib.report import json_text, map_files, write_files
 from floorcal.cli.calibrate import CALIBRATION_TYPES
+from floorcal.errors import os_reason
 from floorcal.log.mcap_io import read_session
 
 
@@ -49,9 +50,9 @@ def read_params(path: str) -> dict:
     try:
         with open(path, encoding="utf-8") as f:
             params = json.load(f)
-    except FileNotFoundError:
-        raise ConfigError(f"Could not read parameters {path}: no such file") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+    except OSError as err:
+        raise ConfigError(f"Could not read parameters {path}: {os_reason(err)}") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
         raise ConfigError(f"Could not read parameters {path}: {err}") from None
     if not isinstance(params, dict):
         raise ConfigError(f"Could not read parameters {path}: not a JSON object")

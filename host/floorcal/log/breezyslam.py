@@ -27,7 +27,7 @@ from typing import Any, NoReturn
 
 import numpy as np
 
-from floorcal.errors import FloorcalError
+from floorcal.errors import FloorcalError, os_reason
 from floorcal.log.session import LaserScans, Session, WheelData
 
 HEADER_FIELDS = 24
@@ -75,19 +75,13 @@ def rover_config_path() -> Path:
 def _read_lines(path: Path) -> list[str]:
     try:
         text = path.read_text(encoding="ascii")
-    except FileNotFoundError:
-        raise BreezySlamError(f"Could not read BreezySLAM log {path}: no such file") from None
-    except IsADirectoryError:
-        raise BreezySlamError(f"Could not read BreezySLAM log {path}: it is a directory") from None
     except UnicodeDecodeError as err:
         line = _line_of_offset(path, err.start)
         raise BreezySlamError(
             f"Could not read BreezySLAM log {path}: line {line}: not ASCII text"
         ) from None
     except OSError as err:
-        raise BreezySlamError(
-            f"Could not read BreezySLAM log {path}: {err.strerror or err}"
-        ) from None
+        raise BreezySlamError(f"Could not read BreezySLAM log {path}: {os_reason(err)}") from None
     return text.splitlines()
 
 

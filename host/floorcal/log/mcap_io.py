@@ -24,7 +24,7 @@ from mcap_ros2.writer import Writer as Ros2Writer
 
 import floorcal
 from floorcal.atomic import replacing
-from floorcal.errors import FloorcalError
+from floorcal.errors import FloorcalError, os_reason
 from floorcal.log import cdr
 from floorcal.log.schemas import (
     CLASS_TOPIC,
@@ -193,12 +193,8 @@ class TopicInfo:
 def _open(path: Path):
     try:
         return open(path, "rb")
-    except FileNotFoundError:
-        raise LogError(f"Could not read log {path}: no such file") from None
-    except IsADirectoryError:
-        raise LogError(f"Could not read log {path}: it is a directory") from None
     except OSError as err:
-        raise LogError(f"Could not read log {path}: {err.strerror}") from None
+        raise LogError(f"Could not read log {path}: {os_reason(err)}") from None
 
 
 def _check_magic(path: Path, stream) -> None:
