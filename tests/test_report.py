@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import warnings
@@ -19,7 +20,10 @@ from floorcal.calib.params import Calibration
 from floorcal.sim import SimConfig, simulate
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
-OUTPUTS = ["calibration.json", "calibration.yaml", "map.pgm", "map.yaml", "map.png", "mi.png"]
+# The results, then the ROS 2 files (tests/test_ros_files.py): one diff_drive file per floor.
+OUTPUTS = ["calibration.json", "calibration.yaml", "map.pgm", "map.yaml", "map.png", "mi.png",
+           "lasers.launch.py", "lasers.urdf.xacro", "diff_drive_blue_rubber.yaml",
+           "diff_drive_carpet1.yaml"]  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -209,7 +213,7 @@ def test_map_yaml_matches_the_grid(written, calibrated):
     assert meta == report.read_map_yaml(out / "map.yaml")
     assert meta["image"] == "map.pgm" and (out / meta["image"]).is_file()
     assert meta["resolution"] == grid.resolution
-    assert meta["origin"] == [grid.x0, grid.y0, 0.0]
+    assert meta["origin"] == pytest.approx([grid.x0, grid.y0, 0.0], abs=1e-9)  # rounded
     assert meta["negate"] == 0 and meta["mode"] == "trinary"
     assert meta["occupied_thresh"] == 0.65 and meta["free_thresh"] == 0.196
     # 205 is unknown under map_server's thresholds: neither free nor occupied.
@@ -330,3 +334,156 @@ def test_floor_paths_split_at_floor_changes():
     assert np.isnan(paths[0][3]).all()  # a break between the runs
     assert np.array_equal(paths[1][:3], traj[2:5])
     assert len(paths[2]) == 0
+
+
+# --- figures: what they say ---------------------------------------------------------------------
+
+
+def _legend_texts(fig) -> list[str]:
+    """Every legend entry anywhere in ``fig``: its own, its subfigures' and its axes'."""
+    legends = list(fig.legends)
+    for sub in getattr(fig, "subfigs", []):
+        legends += sub.legends
+    legends += [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]
+    return [t.get_text() for legend in legends for t in legend.get_texts()]
+
+
+def _dense(result: CalibrationResult, n: int) -> CalibrationResult:
+    """``result`` with ``n`` scan poses spread over its trajectory, as a map of every scan has."""
+    traj = np.asarray(result.trajectory)
+    at = np.linspace(0, len(traj) - 1, n).round().astype(int)
+    return dataclasses.replace(result, scan_poses=traj[at])
+
+
+def test_map_figure_axes_title_and_legend(calibrated):
+    result = calibrated[0]
+    fig = report.map_figure(result)
+    (ax,) = fig.axes
+    assert ax.get_xlabel() == "x (m)" and ax.get_ylabel() == "y (m)"
+    n = len(result.scan_poses)
+    assert ax.get_title() == (
+        f"Map of {n} scans with these parameters: I(m) = {result.map_information:.4f} bits/cell"
+    )
+    texts = _legend_texts(fig)
+    floors = [f"floor {f}" for f in result.problem.space.floors]
+    assert texts[: len(floors)] == floors  # the test drive crosses every floor
+    assert texts[len(floors)].startswith(f"scan poses ({n}")
+    assert texts[len(floors) + 1 :] == ["start", "end"]
+    assert not any(t.startswith("_") for t in texts)
+    # The floor colours are the trajectory's and stay under the pose marks, which are small.
+    by_label = {line.get_label(): line for line in ax.get_lines()}
+    colours = report._floor_colours(len(floors))
+    for label, colour in zip(floors, colours, strict=True):
+        assert by_label[label].get_color() == colour
+    poses = by_label[texts[len(floors)]]
+    assert poses.get_markersize() <= 3 and poses.get_linestyle() == "None"
+    assert all(by_label[f].get_zorder() < poses.get_zorder() for f in floors)
+    assert np.allclose(by_label["start"].get_xydata()[0], result.trajectory[0, :2])
+    assert np.allclose(by_label["end"].get_xydata()[0], result.trajectory[-1, :2])
+
+
+def test_map_figure_stays_clean_with_thousands_of_scans(calibrated):
+    dense = _dense(calibrated[0], 5000)
+    fig = report.map_figure(dense)
+    (ax,) = fig.axes
+    (poses,) = [line for line in ax.get_lines() if line.get_label().startswith("scan poses")]
+    assert poses.get_label().startswith("scan poses (5000; a mark per ")
+    assert len(poses.get_xydata()) < 300  # a trajectory-coloured line, not a band of marks
+    assert "Map of 5000 scans" in ax.get_title()
+    assert report._png(fig).startswith(PNG_MAGIC)
+
+
+def test_spaced_poses_one_mark_per_spacing_of_path():
+    line = np.column_stack([np.arange(0, 10.001, 0.01), np.zeros(1001), np.zeros(1001)])
+    stop = np.repeat(line[-1:], 500, axis=0)  # standing still (or spinning) at the end
+    shown = report._spaced_poses(np.concatenate([line, stop]), 0.5)
+    assert np.allclose(shown[:, 0], np.arange(0, 10.001, 0.5))
+    assert len(report._spaced_poses(line[:1], 0.5)) == 1
+
+
+def _panels(fig):
+    top, bottom = fig.subfigs
+    (info,) = [ax for ax in bottom.axes if ax.get_ylabel()]
+    return top, [ax for ax in top.axes if ax.get_title()], info
+
+
+def test_information_figure_paper_preset(calibrated):
+    result = calibrated[0]  # the paper's preset: I(m) optimised by the swarm, two restarts
+    fig = report.information_figure(result)
+    top, stages, info = _panels(fig)
+    assert top.get_suptitle() == "Optimised objective: Map Information I(m), per stage"
+    assert top.get_supxlabel() == "objective evaluations"
+    assert [ax.get_title() for ax in stages] == ["swarm (SPSO-2011)"]
+    assert stages[0].get_ylabel() == "I(m) (bits/cell)"
+    best, mean = stages[0].get_lines()
+    evaluations = [h["evaluations"] for h in result.history]
+    assert list(best.get_xdata()) == evaluations
+    assert list(best.get_ydata()) == [h["best"] for h in result.history]
+    assert list(mean.get_ydata()) == [h["mean"] for h in result.history]
+    assert info.get_title() == (
+        "I(m) of the best parameters so far, best of 2 restarts: "
+        f"final {result.map_information:.4f} bits/cell"
+    )
+    assert info.get_xlabel() == "objective evaluations"
+    (curve,) = info.get_lines()  # one stage: no boundary lines
+    assert list(curve.get_ydata()) == [h["map_information"] for h in result.history]
+    assert _legend_texts(fig) == ["best so far", "mean of each generation"]
+
+
+def _history(stage: str, start: int, n: int, step: int, level: float) -> list[dict]:
+    return [{"generation": k + 1, "stage": stage, "best": level + k, "mean": level + k - 1,
+             "evaluations": start + (k + 1) * step, "map_information": 0.5 + 0.01 * k}
+            for k in range(n)]  # fmt: skip
+
+
+def test_information_figure_any_stages_and_crispness(calibrated):
+    result = calibrated[0]
+    history = (
+        _history("swarm", 0, 5, 40, 4.0)
+        + _history("refine", 200, 8, 10, 100.0)
+        + _history("spread", 280, 3, 10, 50.0)
+        + _history("polish", 310, 1, 5, 1.0)
+    )
+    history[6]["mean"] = -math.inf  # a population without a valid map: a gap, not a crash
+    crisp = dataclasses.replace(
+        result, history=history, restarts_f=result.restarts_f[:1],
+        settings=dataclasses.replace(result.settings, objective="crispness"),
+    )  # fmt: skip
+    fig = report.information_figure(crisp)
+    top, stages, info = _panels(fig)
+    assert top.get_suptitle() == (
+        "Optimised objective: crispness, per stage (each stage scores its own scans: "
+        "its own y scale)"
+    )
+    assert [ax.get_title() for ax in stages] == [
+        "swarm (SPSO-2011)", "refine (CMA-ES)", "spread (CMA-ES, half the scans)", "polish"
+    ]  # fmt: skip
+    assert stages[0].get_ylabel() == "crispness"
+    refine_best = stages[1].get_lines()[0]
+    assert list(refine_best.get_xdata()) == [210 + 10 * k for k in range(8)]
+    assert stages[1].get_ylim()[0] > 90  # its own scale, not the swarm's
+    assert "not optimised, so it need not rise" in info.get_title()
+    assert "restarts" not in info.get_title()
+    # The boundaries: halfway between one stage's last entry and the next one's first.
+    edges = [line.get_xdata()[0] for line in info.get_lines() if line.get_linestyle() == ":"]
+    assert edges == [205.0, 285.0, 312.5]
+    (names,) = info.child_axes
+    assert [t.get_text().strip() for t in names.get_xticklabels()] == [
+        "swarm", "refine", "spread", "polish"
+    ]  # fmt: skip
+    texts = _legend_texts(fig)
+    assert texts == ["best so far", "mean of each generation"]
+    assert not any(t.startswith("_") for t in texts)
+    assert report._png(fig).startswith(PNG_MAGIC)
+
+
+def test_information_figure_without_history(calibrated):
+    fixed = dataclasses.replace(calibrated[0], history=[])  # as evaluate_params gives
+    fig = report.information_figure(fixed)
+    _, bottom = fig.subfigs
+    words = [t.get_text() for ax in fig.axes for t in ax.texts]
+    assert words == ["no optimisation: the parameters were evaluated as given"] * 2
+    (info,) = bottom.axes
+    assert info.get_title() == f"I(m) of the parameters: {fixed.map_information:.4f} bits/cell"
+    assert _legend_texts(fig) == []
+    assert report._png(fig).startswith(PNG_MAGIC)

@@ -9,7 +9,9 @@
   the wheel parameters per floor;
 - ``map.pgm`` + ``map.yaml``: the map in ROS map_server format;
 - ``map.png``: the map with the trajectory coloured by floor (the paper's Fig. 10);
-- ``mi.png``: best and mean I(m) per generation (the paper's Figs. 8-9).
+- ``mi.png``: best and mean I(m) per generation (the paper's Figs. 8-9);
+- ``lasers.launch.py``, ``lasers.urdf.xacro`` and ``diff_drive_<floor>.yaml``: the
+  same parameters for ROS 2 (:mod:`floorcal.calib.ros_files`).
 
 Every file is rendered in memory first, then written to a temporary file in
 the same directory and moved into place with ``os.replace``: a failure never
@@ -33,11 +35,13 @@ from rich.table import Table
 from floorcal.atomic import write_bytes
 
 if TYPE_CHECKING:  # matplotlib loads only when a figure is drawn (0.25 s at start-up)
-    from matplotlib.figure import Figure
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure, SubFigure
 from floorcal.calib.config import LASER_KEYS
 from floorcal.calib.engine import CalibrationResult
 from floorcal.calib.grid import GridSpec, probability, unpack
 from floorcal.calib.params import FLOOR_KEYS, Calibration
+from floorcal.calib.ros_files import number_text, ros2_files, ros_yaml_text
 from floorcal.errors import FloorcalError, os_reason
 
 RELATIVE_KEYS = ("left_radius", "right_radius", "inv_separation", "separation")
@@ -58,7 +62,6 @@ FREE_THRESH = 0.196
 
 FIGSIZE = (8.0, 6.0)  # in
 DPI = 120
-PARENT_FRAME = "base_link"
 
 
 class ReportError(FloorcalError):
@@ -153,58 +156,6 @@ def calibration_json(
     return _plain(data)
 
 
-# --- calibration.yaml (ROS) ---------------------------------------------------------------------
-
-
-def yaw_quaternion(yaw: float) -> dict[str, float]:
-    """The unit quaternion (x, y, z, w) of a rotation by ``yaw`` about z."""
-    return {"x": 0.0, "y": 0.0, "z": math.sin(yaw / 2.0), "w": math.cos(yaw / 2.0)}
-
-
-def static_transform_command(laser: str, x: float, y: float, yaw: float) -> str:
-    """A ``ros2 run tf2_ros static_transform_publisher`` command for base_link -> ``laser``."""
-    return (
-        f"ros2 run tf2_ros static_transform_publisher --x {x:.6f} --y {y:.6f} --z 0 "
-        f"--yaw {yaw:.6f} --pitch 0 --roll 0 --frame-id {PARENT_FRAME} --child-frame-id {laser}"
-    )
-
-
-def ros_yaml_text(result: CalibrationResult) -> str:
-    """calibration.yaml: static transforms base_link -> laser and wheel parameters per floor."""
-    params = result.params
-    transforms = []
-    for laser, pose in params["lasers"].items():
-        transforms.append(
-            {
-                "frame_id": PARENT_FRAME,
-                "child_frame_id": laser,
-                "translation": {"x": pose["x"], "y": pose["y"], "z": 0.0},
-                "rotation": yaw_quaternion(pose["yaw"]),
-                "yaw": pose["yaw"],
-                "command": static_transform_command(laser, pose["x"], pose["y"], pose["yaw"]),
-            }
-        )
-    wheels = {
-        floor: {k: entry[k] for k in ("left_radius", "right_radius", "separation",
-                                      "inv_separation")}
-        for floor, entry in params["floors"].items()
-    }  # fmt: skip
-    body = yaml.safe_dump(
-        _plain({"static_transforms": transforms, "wheels": wheels}),
-        sort_keys=False,
-        default_flow_style=False,
-        width=1000,
-    )
-    header = (
-        "# floorcal calibration, ROS conventions (REP 103: x forward, y left, yaw about z).\n"
-        f"# Map Information I(m) = {result.map_information:.6f} bits/cell.\n"
-        "# static_transforms: base_link -> laser; rotation is the quaternion (x, y, z, w)\n"
-        "#   of yaw (rad); command publishes the transform with tf2_ros.\n"
-        "# wheels: per floor, radii (m), separation B (m) and inv_separation l = 1/B (1/m).\n"
-    )
-    return header + body
-
-
 # --- map.pgm / map.yaml -------------------------------------------------------------------------
 
 
@@ -251,11 +202,15 @@ def read_pgm(path: str | Path) -> np.ndarray:
 
 
 def map_yaml_text(spec: GridSpec, image: str = "map.pgm") -> str:
-    """map.yaml for ROS map_server; the origin is the pose of the lower-left pixel."""
+    """map.yaml for ROS map_server; the origin is the pose of the lower-left pixel.
+
+    Numbers are rounded (:func:`~floorcal.calib.ros_files.number_text`): the grid's
+    edges are multiples of the resolution, whose float noise (-6.1000000000000005) means nothing.
+    """
     return (
         f"image: {image}\n"
-        f"resolution: {spec.resolution!r}\n"
-        f"origin: [{spec.x0!r}, {spec.y0!r}, 0.0]\n"
+        f"resolution: {number_text(spec.resolution)}\n"
+        f"origin: [{number_text(spec.x0)}, {number_text(spec.y0)}, 0.0]\n"
         "negate: 0\n"
         f"occupied_thresh: {OCCUPIED_THRESH}\n"
         f"free_thresh: {FREE_THRESH}\n"
@@ -275,6 +230,11 @@ def _png(fig: Figure) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=DPI)
     return buf.getvalue()
+
+
+POSES_ACROSS = 40
+"""map.png marks one scan pose per 1/40 of its view's longer side of path at most: more
+would merge into a band that hides the floor colour of the trajectory under them."""
 
 
 def _floor_colours(n: int) -> list[Any]:
@@ -301,12 +261,40 @@ def _floor_paths(
     return [np.concatenate(p) if p else np.zeros((0, 2)) for p in parts]
 
 
+def _spaced_poses(poses: np.ndarray, spacing: float) -> np.ndarray:
+    """The first of ``poses`` (in time order) in every ``spacing`` metres of path travelled
+    through them: evenly spaced marks, and one for a stop or a spin on the spot."""
+    steps = np.hypot(*np.diff(poses[:, :2], axis=0).T)
+    travelled = np.concatenate([[0.0], np.cumsum(steps)])
+    _, first = np.unique(np.floor(travelled / spacing), return_index=True)
+    return poses[first]
+
+
+def _map_view(ax: Axes, image: np.ndarray, spec: GridSpec, traj: np.ndarray) -> None:
+    """Limit ``ax`` to the observed cells and the trajectory: the grid has a margin for
+    other parameters' maps, which would shrink the map to a corner of the figure."""
+    x1 = spec.x0 + spec.width * spec.resolution
+    y1 = spec.y0 + spec.height * spec.resolution
+    rows, cols = np.nonzero(image != PGM_UNKNOWN)
+    if not len(rows):
+        return
+    margin = 0.3  # m
+    xs = np.concatenate([spec.x0 + np.array([cols.min(), cols.max() + 1]) * spec.resolution,
+                         traj[:, 0]])  # fmt: skip
+    ys = np.concatenate([y1 - np.array([rows.max() + 1, rows.min()]) * spec.resolution,
+                         traj[:, 1]])  # fmt: skip
+    ax.set_xlim(max(xs.min() - margin, spec.x0), min(xs.max() + margin, x1))
+    ax.set_ylim(max(ys.min() - margin, spec.y0), min(ys.max() + margin, y1))
+
+
 def map_figure(result: CalibrationResult) -> Figure:
-    """The map in grey with the trajectory coloured by floor and the scan poses (Fig. 10)."""
+    """The map in grey with the trajectory coloured by floor, the scan poses, start and end
+    (the paper's Fig. 10); axes in metres."""
     spec = result.problem.grid
     image = map_image(result.grid_counts, spec)
     x1 = spec.x0 + spec.width * spec.resolution
     y1 = spec.y0 + spec.height * spec.resolution
+    from matplotlib import patheffects
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=FIGSIZE, layout="constrained")
@@ -317,83 +305,171 @@ def map_figure(result: CalibrationResult) -> Figure:
     traj = np.asarray(result.trajectory)[:, :2]
     floors = result.problem.space.floors
     paths = _floor_paths(traj, result.problem.floor_of_interval, len(floors))
+    # A white casing keeps the floor colour legible where the path crosses dark walls.
+    casing = [patheffects.withStroke(linewidth=3.2, foreground="white")]
+    handles = []
     for label, colour, path in zip(floors, _floor_colours(len(floors)), paths, strict=True):
         if len(path):
-            ax.plot(path[:, 0], path[:, 1], "-", color=colour, lw=1.8, label=f"floor {label}")
+            handles += ax.plot(path[:, 0], path[:, 1], "-", color=colour, lw=1.6,
+                               path_effects=casing, label=f"floor {label}", zorder=3)  # fmt: skip
 
+    _map_view(ax, image, spec, traj)
+    # Above the trajectory but small and spaced out, so its colour shows between them.
     poses = np.asarray(result.scan_poses)
     if len(poses):
-        ax.plot(poses[:, 0], poses[:, 1], "o", ms=4, mfc="red", mec="black", mew=0.5,
-                label=f"scan poses ({len(poses)})", zorder=3)  # fmt: skip
-        arrow = 0.15  # m, heading of the robot at the scan
-        ax.quiver(poses[:, 0], poses[:, 1], np.cos(poses[:, 2]), np.sin(poses[:, 2]),
-                  color="red", angles="xy", scale_units="xy", scale=1 / arrow, width=0.0025,
-                  zorder=3)  # fmt: skip
-
-    # Show the observed part of the grid (the grid has a margin for other parameters' maps).
-    rows, cols = np.nonzero(image != PGM_UNKNOWN)
-    margin = 0.3
-    if len(rows):
-        xs = np.concatenate([spec.x0 + np.array([cols.min(), cols.max() + 1]) * spec.resolution,
-                             traj[:, 0]])  # fmt: skip
-        ys = np.concatenate([y1 - np.array([rows.max() + 1, rows.min()]) * spec.resolution,
-                             traj[:, 1]])  # fmt: skip
-        ax.set_xlim(max(xs.min() - margin, spec.x0), min(xs.max() + margin, x1))
-        ax.set_ylim(max(ys.min() - margin, spec.y0), min(ys.max() + margin, y1))
+        spacing = max(np.ptp(ax.get_xlim()), np.ptp(ax.get_ylim())) / POSES_ACROSS
+        shown = _spaced_poses(poses, spacing)
+        which = f"; a mark per {spacing:.2g} m" if len(shown) < len(poses) else ""
+        handles += ax.plot(shown[:, 0], shown[:, 1], "o", ms=2.5, mfc="black", mec="white",
+                           mew=0.4, label=f"scan poses ({len(poses)}{which})",
+                           zorder=4)  # fmt: skip
+    if len(traj):
+        handles += ax.plot(*traj[0], "o", ms=8, mfc="white", mec="black", mew=1.5,
+                           label="start", zorder=5)  # fmt: skip
+        handles += ax.plot(*traj[-1], "s", ms=7, mfc="black", mec="white", mew=1.0,
+                           label="end", zorder=5)  # fmt: skip
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_title(
-        f"Map with the calibrated parameters: I(m) = {result.map_information:.4f} bits/cell"
+        f"Map of {len(poses)} scans with these parameters: "
+        f"I(m) = {result.map_information:.4f} bits/cell"
     )
-    fig.legend(loc="outside lower center", ncols=len(floors) + 1, fontsize="small")
+    # Only the artists named above: the image and the path effects have no legend entry.
+    fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), 5),
+               fontsize="small")  # fmt: skip
     return fig
 
 
-def information_figure(result: CalibrationResult) -> Figure:
-    """I(m) per generation (the paper's Figs. 8-9).
+STAGE_TITLES = {
+    "swarm": "swarm (SPSO-2011)",
+    "refine": "refine (CMA-ES)",
+    "spread": "spread (CMA-ES, half the scans)",
+}
+OBJECTIVE_NAMES = {  # name in a title, and on an axis
+    "map_information": ("Map Information I(m)", "I(m) (bits/cell)"),
+    "crispness": ("crispness", "crispness"),
+}
+Stage = tuple[str, list[dict[str, Any]]]
 
-    With I(m) as the objective (the paper's preset): best and mean of the swarm.
-    With another objective: I(m) of the best so far, and the objective's own best
-    and mean on a second axis; refinement iterations follow the generations.
+
+def _stages(history: list[dict[str, Any]]) -> list[Stage]:
+    """The history as runs of consecutive entries of one stage, in order."""
+    stages: list[Stage] = []
+    for h in history:
+        name = h.get("stage", "swarm")
+        if stages and stages[-1][0] == name:
+            stages[-1][1].append(h)
+        else:
+            stages.append((name, [h]))
+    return stages
+
+
+def _series(entries: list[dict[str, Any]], key: str) -> np.ndarray:
+    """``key`` of every entry; a non-finite value (a population without one valid map)
+    becomes a gap rather than an infinite axis limit."""
+    values = np.array([h[key] for h in entries], dtype=np.float64)
+    return np.where(np.isfinite(values), values, np.nan)
+
+
+def _evaluations(entries: list[dict[str, Any]]) -> np.ndarray:
+    return np.array([h["evaluations"] for h in entries], dtype=np.float64)
+
+
+def _no_history(ax: Axes) -> None:
+    ax.text(0.5, 0.5, "no optimisation: the parameters were evaluated as given",
+            ha="center", va="center", transform=ax.transAxes, color="grey")  # fmt: skip
+    ax.set_xticks([])
+    ax.set_yticks([])
+
+
+def _objective_panel(panel: SubFigure, stages: list[Stage], objective: str) -> None:
+    """Best so far and mean of the optimised objective: one axes per stage, side by side.
+
+    Each stage scores its own scans (the refinement uses more than the swarm, and
+    crispness grows with the number of end points), so a stage's values are only
+    comparable within it: each gets its own y scale, and a width by its evaluations.
     """
-    history = result.history
-    steps = [h["generation"] for h in history]
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=FIGSIZE, layout="constrained")
-    ax = fig.add_subplot()
-    objective = result.settings.objective
-    if objective == "map_information":
-        ax.plot(steps, [h["best"] for h in history], "-o", ms=4, color="tab:blue", label="best")
-        ax.plot(steps, [h["mean"] for h in history], "--s", ms=3.5, color="tab:orange",
-                label="mean of the swarm")  # fmt: skip
-        ax.legend(loc="lower right")
-    else:
-        ax.plot(steps, [h["map_information"] for h in history], "-o", ms=4, color="tab:blue",
-                label="I(m) of the best")  # fmt: skip
-        other = ax.twinx()
-        other.plot(steps, [h["best"] for h in history], "-", color="tab:green",
-                   label=f"{objective}: best")  # fmt: skip
-        other.plot(steps, [h["mean"] for h in history], "--", color="tab:orange",
-                   label=f"{objective}: mean")  # fmt: skip
-        other.set_ylabel(f"{objective} (optimised)")
-        swarm_end = sum(1 for h in history if h.get("stage", "swarm") == "swarm")
-        if swarm_end < len(history):
-            ax.axvline(swarm_end + 0.5, color="grey", lw=1, ls=":")
-            ax.text(swarm_end + 1, 0.02, "CMA-ES refinement", transform=ax.get_xaxis_transform(),
-                    color="grey")  # fmt: skip
-        lines = ax.get_lines() + other.get_lines()
-        ax.legend(lines, [line.get_label() for line in lines], loc="lower right")
     from matplotlib.ticker import MaxNLocator
 
-    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-    ax.set_xlabel("generation (swarm), then refinement iteration")
-    ax.set_ylabel("Map Information I(m) (bits/cell)")
+    name, unit = OBJECTIVE_NAMES.get(objective, (objective, objective))
+    own = " (each stage scores its own scans: its own y scale)" if len(stages) > 1 else ""
+    panel.suptitle(f"Optimised objective: {name}, per stage{own}", fontsize="medium")
+    panel.supxlabel("objective evaluations", fontsize="medium")
+    if not stages:
+        ax = panel.subplots()
+        _no_history(ax)
+        ax.set_ylabel(unit)
+        return
+    spans = [float(np.ptp(_evaluations(entries))) for _, entries in stages]
+    widest = max(max(spans), 1.0)
+    widths = [max(s, 0.25 * widest) for s in spans]
+    axes = panel.subplots(1, len(stages), squeeze=False, width_ratios=widths)[0]
+    for ax, width, (stage, entries) in zip(axes, widths, stages, strict=True):
+        x = _evaluations(entries)
+        ax.plot(x, _series(entries, "best"), "-o", ms=2.5, color="tab:green",
+                label="best so far")  # fmt: skip
+        ax.plot(x, _series(entries, "mean"), "--", color="tab:orange",
+                label="mean of each generation")  # fmt: skip
+        ax.set_title(STAGE_TITLES.get(stage, stage), fontsize="small")
+        # About 8 ticks over the panel: a narrow stage's would overlap otherwise.
+        ticks = max(1, round(8 * width / sum(widths)))
+        ax.xaxis.set_major_locator(
+            MaxNLocator(nbins=ticks, steps=[1, 2, 5, 10], integer=True, min_n_ticks=1)
+        )
+        ax.grid(True, alpha=0.3)
+    axes[0].set_ylabel(unit)
+    # One legend for every stage's two lines, beside the x label: inside, it hides data.
+    panel.legend(handles=axes[0].get_lines(), loc="outside lower right", ncols=2,
+                 fontsize="small", frameon=False)  # fmt: skip
+
+
+def _information_panel(panel: SubFigure, stages: list[Stage], result: CalibrationResult) -> None:
+    """I(m) of the best so far over all stages: always of the reported map's scans, so
+    one axis serves every stage; the stages' boundaries are marked."""
+    ax = panel.subplots()
+    ax.set_xlabel("objective evaluations")
+    ax.set_ylabel("I(m) (bits/cell)")
+    final = f"{result.map_information:.4f} bits/cell"
+    if not stages:
+        ax.set_title(f"I(m) of the parameters: {final}", fontsize="medium")
+        _no_history(ax)
+        return
+    optimised = result.settings.objective == "map_information"
+    why = "" if optimised else " (not optimised, so it need not rise)"
     restarts = len(result.restarts_f)
     more = f", best of {restarts} restarts" if restarts > 1 else ""
-    ax.set_title(f"Map Information per generation{more}: final {result.map_information:.4f}")
+    ax.set_title(f"I(m) of the best parameters so far{why}{more}: final {final}",
+                 fontsize="medium")  # fmt: skip
+    entries = [h for _, run in stages for h in run]
+    ax.plot(_evaluations(entries), _series(entries, "map_information"), "-o", ms=2.5,
+            color="tab:blue")  # fmt: skip
+    # Boundaries halfway between a stage's last entry and the next one's first; the stages'
+    # short names (the panel above has the long ones) over the axes, clear of the curve.
+    ends = [float(run[-1]["evaluations"]) for _, run in stages]
+    starts = [float(run[0]["evaluations"]) for _, run in stages]
+    edges = [(end + start) / 2 for end, start in zip(ends[:-1], starts[1:], strict=True)]
+    for edge in edges:
+        ax.axvline(edge, color="grey", lw=1, ls=":")
+    names = ax.secondary_xaxis("top")
+    names.set_xticks([starts[0], *edges], [f" {stage}" for stage, _ in stages])
+    names.tick_params(length=0, labelsize="small", labelcolor="dimgrey")
+    for label in names.get_xticklabels():  # from where the stage starts: a short one fits
+        label.set_horizontalalignment("left")
     ax.grid(True, alpha=0.3)
+
+
+def information_figure(result: CalibrationResult) -> Figure:
+    """How the optimisation went (the paper's Figs. 8-9), in two panels over evaluations:
+    the optimised objective per stage (best so far and mean of each generation), and
+    the I(m) of the best parameters so far."""
+    from matplotlib.figure import Figure
+
+    stages = _stages(result.history)
+    fig = Figure(figsize=FIGSIZE, layout="constrained")
+    top, bottom = fig.subfigures(2, 1, height_ratios=[1.1, 1.0])
+    _objective_panel(top, stages, result.settings.objective)
+    _information_panel(bottom, stages, result)
     return fig
 
 
@@ -442,12 +518,14 @@ def write_files(out_dir: str | Path, contents: dict[str, bytes]) -> list[Path]:
 def write_calibration(
     result: CalibrationResult, out_dir: str | Path, truth: Calibration | None = None
 ) -> list[Path]:
-    """Write calibration.json, calibration.yaml, map.pgm, map.yaml, map.png and mi.png."""
+    """Write calibration.json, calibration.yaml, map.pgm, map.yaml, map.png, mi.png and the
+    ROS 2 files (:func:`~floorcal.calib.ros_files.ros2_files`)."""
     contents: dict[str, bytes] = {
         "calibration.json": json_text(calibration_json(result, truth)).encode(),
-        "calibration.yaml": ros_yaml_text(result).encode(),
+        "calibration.yaml": ros_yaml_text(result.calibration, result.map_information).encode(),
         **map_files(result),
         "mi.png": _png(information_figure(result)),
+        **ros2_files(result.calibration),
     }
     return write_files(out_dir, contents)
 

@@ -1,8 +1,12 @@
-"""Progress display of a calibration: stage, generation, best and mean, evaluations/s, ETA.
+"""Progress display of a calibration: stage, step, the objective's best and mean, share of
+the planned evaluations, evaluations/s, ETA.
 
-On a terminal a rich progress bar; off a terminal (or with --quiet) no bar, and
-one closing line when the run ends, so a log file holds the outcome, not a
-redrawn bar.
+On a terminal a rich progress bar, e.g.
+``swarm 12/40 ━━━━━━━━━━  10% crispness best 14.06 mean 8.4833 240 ev/s ETA 00:17``; it
+is left on screen, full, when the run ends (a stage that stops early, as CMA-ES
+may, does not leave it short), and cleared if the run fails. Off a terminal (or
+with --quiet) no bar, and one closing line when the run ends, so a log file holds
+the outcome, not a redrawn bar.
 """
 
 from __future__ import annotations
@@ -16,33 +20,62 @@ if TYPE_CHECKING:
 
     from floorcal.calib.engine import Progress as CalibrationProgress
 
-STAGE_LABELS = {"swarm": "gen", "refine": "cma", "spread": "spread"}
+STAGE_NAMES = {"swarm": "swarm", "refine": "refine (CMA-ES)", "spread": "spread (CMA-ES)"}
+"""What each stage is called on the bar; another stage shows its own name."""
+OBJECTIVE_NAMES = {"map_information": "I(m)", "crispness": "crispness"}
+WIDE = 100
+"""Columns a terminal needs for the rate and ETA too (the closing line gives the rate)."""
+
+
+def stage_text(p: CalibrationProgress) -> str:
+    """The stage, its step (of the planned steps, when fixed) and the restart, e.g.
+    ``refine (CMA-ES) 7/272`` or ``swarm 3/40 r2/3``."""
+    count = f"{p.generation}/{p.generations}" if p.generations else str(p.generation)
+    restart = f" r{p.restart}/{p.restarts}" if p.restarts > 1 else ""
+    return f"{STAGE_NAMES.get(p.stage, p.stage)} {count}{restart}"
+
+
+def values_text(p: CalibrationProgress) -> str:
+    """What the numbers are values of, e.g. ``crispness best 14.06 mean 8.4833``."""
+    what = OBJECTIVE_NAMES.get(p.objective, p.objective)
+    return f"{what} best {p.best:.5g} mean {p.mean:.5g}"
 
 
 class CalibrationProgressBar:
     """Fed by :class:`floorcal.calib.engine.Calibrator` callbacks; shows them on ``console``."""
 
     def __init__(self, console: Console, enabled: bool = True) -> None:
-        from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+        from rich.progress import (
+            BarColumn,
+            Progress,
+            ProgressColumn,
+            TaskProgressColumn,
+            TextColumn,
+            TimeRemainingColumn,
+        )
 
         self._console = console
         self._live = enabled and console.is_terminal
         self._closing_line = enabled and not self._live
         self._last: CalibrationProgress | None = None
+        columns: list[ProgressColumn] = [
+            TextColumn("{task.fields[stage]}", markup=False),
+            BarColumn(bar_width=10),
+            TaskProgressColumn(),
+            TextColumn("{task.fields[values]}", markup=False),
+        ]
+        if console.width >= WIDE:  # else rich squeezes the bar away to fit them
+            columns += [TextColumn("{task.fields[rate]} ev/s ETA"),
+                        TimeRemainingColumn(compact=True)]  # fmt: skip
         self._bar = Progress(
-            TextColumn("{task.fields[stage]:<14}"),
-            BarColumn(bar_width=12),
-            TextColumn("{task.fields[what]} best {task.fields[best]} mean {task.fields[mean]}"),
-            TextColumn("{task.fields[rate]} ev/s"),
-            TextColumn("ETA"),
-            TimeRemainingColumn(compact=True),
+            *columns,
             console=console,
             disable=not self._live,
-            # Nothing is left on screen if the run fails before its first report.
+            # Nothing is left on screen if the run fails; a run that ends keeps its bar.
             transient=True,
         )
         self._task = self._bar.add_task(
-            "calibrate", total=None, stage="", what="", best="-", mean="-", rate="-"
+            "calibrate", total=None, stage="preparing", values="", rate="-"
         )
         self._start = time.perf_counter()
 
@@ -56,13 +89,19 @@ class CalibrationProgressBar:
         exc: BaseException | None,
         tb: TracebackType | None,
     ) -> None:
+        if exc_type is None and self._live and self._last is not None:
+            self._fill()
         self._bar.__exit__(exc_type, exc, tb)
         if exc_type is None and self._last is not None and (self._live or self._closing_line):
             self._console.print(self._summary(self._last), highlight=False)
 
-    @staticmethod
-    def _what(p: CalibrationProgress) -> str:
-        return "I(m)" if p.objective == "map_information" else "crisp"
+    def _fill(self) -> None:
+        """Show the ended run at 100 %: the plan counts every stage's full budget, which
+        a stage that stops early (CMA-ES's own stopping rules) does not use."""
+        task = self._bar.tasks[0]
+        done = max(task.total or 0.0, task.completed)
+        self._bar.update(self._task, total=done, completed=done)
+        self._bar.live.transient = False  # the last frame stays above the closing line
 
     def _summary(self, p: CalibrationProgress) -> str:
         elapsed = time.perf_counter() - self._start
@@ -76,17 +115,12 @@ class CalibrationProgressBar:
         self._last = p
         if not self._live:
             return
-        label = STAGE_LABELS[p.stage]
-        count = f"{p.generation}/{p.generations}" if p.generations else str(p.generation)
-        restart = f" r{p.restart}/{p.restarts}" if p.restarts > 1 else ""
         rate = p.evaluations / p.elapsed_s if p.elapsed_s > 0 else 0.0
         self._bar.update(
             self._task,
             total=p.total_evaluations,
             completed=p.evaluations,
-            stage=f"{label} {count}{restart}",
-            what=self._what(p),
-            best=f"{p.best:.5f}",
-            mean=f"{p.mean:.5f}",
+            stage=stage_text(p),
+            values=values_text(p),
             rate=f"{rate:.0f}",
         )
