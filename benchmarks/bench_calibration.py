@@ -1,122 +1,144 @@
-"""Accuracy and speed of `floorcal calibrate` on simulated paper-like sessions.
+"""Accuracy, optimality and honesty of the calibration on simulated sessions with truth.
 
-For each seed: simulate a 350 s session (two floors, two lasers), run the whole
-`floorcal calibrate` command with each preset (and the paper preset with the
-other projection), and print every parameter's error against floorcal.truth,
-the wall time of the command, and the consistency S(i) (eq. 10) between the
-calibrations of two independent sessions (seeds 1 and 2) of one world.
+For each world and seed: simulate a 350 s session (two floors, two lasers), calibrate it
+with each preset and print, against the simulator's truth (floorcal.truth):
 
-Targets (issue: calibration engine): paper preset under 8 s wall; default
-under 60 s wall; default errors: wheel radii and inv_separation within 0.2 %,
-laser x and y within 5 mm, yaw within 0.3 deg; max S(i) below 1 %.
-Run: python benchmarks/bench_calibration.py [--seeds 1 2 3]
+- every parameter's error, with its reported spread (±) and whether it is determined;
+- the optimality gap: the optimised objective at the result minus at the true
+  parameters, on the same scans (>= 0: the optimiser reached at least the truth's value);
+- the worst wheel error (%), laser x/y error (mm) and yaw error (deg), and the time;
+
+then, per preset over all sessions, the fraction of parameter errors within 1x and 2x
+their reported ±, and the consistency S(i) (eq. 10) between two seeds of one world.
+
+Targets (default preset): gap >= 0 on every session; worst wheel error <= 0.15 %, laser
+x/y <= 2 mm; at least 90 % of errors within 2x their ±, at most 99 % within 1x.
+Run: python benchmarks/bench_calibration.py [--worlds paper_room l_office]
+     [--seeds 1 2 3 4 5] [--runs default paper]
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import subprocess
-import sys
 import tempfile
 import time
+import warnings
 from pathlib import Path
 
-from floorcal.calib.config import LASER_KEYS, WHEEL_KEYS
-from floorcal.calib.params import Calibration, ParameterLayout, truth_of
+import numpy as np
+
+from floorcal.calib.config import load_robot_config, settings_for
+from floorcal.calib.engine import CalibrationResult, Calibrator
+from floorcal.calib.params import Calibration, truth_of
 from floorcal.cli.compare import consistency
+from floorcal.log.mcap_io import read_session, write_session
+from floorcal.sim.simulate import SimConfig, simulate
+from floorcal.sim.world import builtin_world_path, load_world
 
 RUNS = {
-    "paper": ["--preset", "paper"],
-    "paper+rays": ["--preset", "paper", "--set", "projection=rays"],
-    "default": ["--preset", "default"],
+    "default": ("default", {}),
+    "paper": ("paper", {}),
+    "paper+rays": ("paper", {"projection": "rays"}),
 }
 
 
-def errors(
-    result: Calibration, truth: Calibration
-) -> tuple[dict[str, str], tuple[float, float, float]]:
-    """Per-parameter error text and the worst (% wheels, mm x/y, deg yaw)."""
-    text: dict[str, str] = {}
-    worst = [0.0, 0.0, 0.0]
-    for floor, true_wheels in truth.floors.items():
-        got = result.floors[floor].values()
-        for key, value, true in zip(WHEEL_KEYS, got, true_wheels.values(), strict=True):
-            e = 100 * (value / true - 1)
-            text[f"{floor}.{key}"] = f"{e:+.3f} %"
-            worst[0] = max(worst[0], abs(e))
-    for laser, true_pose in truth.lasers.items():
-        got = result.lasers[laser].values()
-        for key, value, true in zip(LASER_KEYS, got, true_pose.values(), strict=True):
-            d = value - true
-            if key == "yaw":
-                e = math.degrees(math.remainder(d, 2 * math.pi))
-                text[f"{laser}.{key}"] = f"{e:+.3f} deg"
-                worst[2] = max(worst[2], abs(e))
-            else:
-                text[f"{laser}.{key}"] = f"{1000 * d:+.2f} mm"
-                worst[1] = max(worst[1], abs(1000 * d))
-    return text, (worst[0], worst[1], worst[2])
+def _error(name: str, value: float, true: float) -> tuple[float, str]:
+    """The error in the benchmark's units: % for wheels, mm for x/y, deg for yaw."""
+    key = name.rsplit(".", 1)[1]
+    if key == "yaw":
+        return math.degrees(math.remainder(value - true, 2 * math.pi)), "deg"
+    if key in ("x", "y"):
+        return 1000 * (value - true), "mm"
+    return 100 * (value / true - 1), "%"
 
 
-def flat(result: Calibration) -> dict[str, float]:
-    """The optimised parameters by name (no separation: it is 1 / inv_separation)."""
-    layout = ParameterLayout(tuple(result.floors), tuple(result.lasers))
-    return dict(zip(layout.names, layout.vector(result).tolist(), strict=True))
+def measure(session_path: Path, run: str) -> dict:
+    session = read_session(session_path)
+    truth = truth_of(session)
+    assert truth is not None
+    preset, overrides = RUNS[run]
+    config = load_robot_config(None)
+    settings = settings_for(preset, config, overrides)
+    calibrator = Calibrator(config, settings)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        t0 = time.perf_counter()
+        result: CalibrationResult = calibrator.fit(session)
+        wall = time.perf_counter() - t0
+        problem = calibrator.prepare(session)
+    final = problem.refinement() if settings.refine_evaluations else problem
+    objective = calibrator._objective(final)
+    x_true = problem.space.vector(truth)
+    at_result, at_truth = objective(np.stack([result.x, x_true]))
+    rows = []
+    for name, value, true, spread in zip(problem.space.names, result.x, x_true, result.spread,
+                                         strict=True):  # fmt: skip
+        error, unit = _error(name, value, true)
+        sd = abs(_error(name, true + spread, true)[0]) if spread > 0 else math.nan
+        determined = result.determination[name].determined
+        rows.append((name, error, sd, unit, determined))
+    return {"result": result.calibration, "rows": rows, "gap": float(at_result - at_truth),
+            "truth_value": float(at_truth), "wall": wall}  # fmt: skip
 
 
-def floorcal(*args: str) -> float:
-    t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "floorcal.cli.main", *args], check=True,
-                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
-    return time.perf_counter() - t0
+def summary(m: dict) -> str:
+    rows = m["rows"]
+    wheel = max(abs(e) for _, e, _, u, _ in rows if u == "%")
+    xy = max(abs(e) for _, e, _, u, _ in rows if u == "mm")
+    yaw = max(abs(e) for _, e, _, u, _ in rows if u == "deg")
+    rel = 100 * m["gap"] / abs(m["truth_value"]) if m["truth_value"] else math.nan
+    return (f"{m['wall']:.1f} s; gap {m['gap']:+.4g} ({rel:+.3f} % of the truth's value); "
+            f"worst error {wheel:.3f} % wheels, {xy:.2f} mm laser x/y, {yaw:.3f} deg yaw")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
-    parser.add_argument("--runs", nargs="+", default=list(RUNS), choices=list(RUNS))
+    parser.add_argument("--worlds", nargs="+", default=["paper_room", "l_office"])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
+    parser.add_argument("--runs", nargs="+", default=["default", "paper"], choices=list(RUNS))
     args = parser.parse_args()
-    results: dict[str, dict[int, Calibration]] = {run: {} for run in args.runs}
+    results: dict[str, dict[tuple[str, int], dict]] = {run: {} for run in args.runs}
     with tempfile.TemporaryDirectory() as tmp:
-        for seed in args.seeds:
-            log = Path(tmp) / f"s{seed}.mcap"
-            floorcal("simulate", "--out", str(log), "--seed", str(seed))
-            floorcal("calibrate", str(log), "--out", str(Path(tmp) / "warm"), "--preset", "paper",
-                     "--set", "generations=1", "--quiet", "--force")  # compile caches  # fmt: skip
-            truth = None
-            for run in args.runs:
-                out = Path(tmp) / f"{run}-{seed}"
-                wall = floorcal("calibrate", str(log), "--out", str(out), "--quiet", *RUNS[run])
-                path = out / "calibration.json"
-                data = json.loads(path.read_text())
-                result = Calibration.from_dict(data, str(path))
-                truth = truth or _truth(log)
-                text, worst = errors(result, truth)
-                results[run][seed] = result
-                info = data["map_information"]
-                print(f"\nseed {seed} {run}: wall {wall:.1f} s, I(m) {info:.4f}, "
-                      f"{data['evaluations']} evaluations; worst error {worst[0]:.3f} % wheels, "
-                      f"{worst[1]:.2f} mm laser x/y, {worst[2]:.3f} deg yaw")  # fmt: skip
-                print("   " + ", ".join(f"{k} {v}" for k, v in text.items()))
-        for run in args.runs:
-            seeds = sorted(results[run])
+        for world in args.worlds:
+            config = SimConfig.default()
+            config.world = load_world(builtin_world_path(world))
+            for seed in args.seeds:
+                log = Path(tmp) / f"{world}-{seed}.mcap"
+                write_session(log, simulate(config, seed=seed))
+                for run in args.runs:
+                    m = measure(log, run)
+                    results[run][(world, seed)] = m
+                    print(f"\n{world} seed {seed} {run}: {summary(m)}", flush=True)
+                    print("   " + ", ".join(
+                        f"{n} {e:+.3f}±{sd:.3f} {u}" + ("" if d else " (not determined)")
+                        for n, e, sd, u, d in m["rows"]), flush=True)  # fmt: skip
+    for run in args.runs:
+        ms = list(results[run].values())
+        z = np.array([abs(e) / sd for m in ms for _, e, sd, _, d in m["rows"]
+                      if d and sd > 0])  # fmt: skip
+        gaps = [m["gap"] / abs(m["truth_value"]) for m in ms]
+        wheel = max(abs(e) for m in ms for _, e, _, u, _ in m["rows"] if u == "%")
+        xy = max(abs(e) for m in ms for _, e, _, u, _ in m["rows"] if u == "mm")
+        print(f"\n{run} over {len(ms)} sessions: worst wheel error {wheel:.3f} %, laser x/y "
+              f"{xy:.2f} mm; optimality gap min {100 * min(gaps):+.3f} % of the truth's value; "
+              f"errors within 1x their ± {np.mean(z <= 1):.1%}, within 2x {np.mean(z <= 2):.1%} "
+              f"({z.size} determined parameters); median wall "
+              f"{np.median([m['wall'] for m in ms]):.1f} s")  # fmt: skip
+        for world in args.worlds:
+            seeds = sorted(s for w, s in results[run] if w == world)
             if len(seeds) >= 2:
-                a, b = flat(results[run][seeds[0]]), flat(results[run][seeds[1]])
+                a = _flat(results[run][(world, seeds[0])]["result"])
+                b = _flat(results[run][(world, seeds[1])]["result"])
                 s = {k: consistency(a[k], b[k]) for k in a}
                 k = max(s, key=s.__getitem__)
-                print(f"\n{run}: S(i) between seeds {seeds[0]} and {seeds[1]}: max "
-                      f"{100 * s[k]:.3f} % ({k}); " + ", ".join(
-                          f"{name} {100 * v:.3f}" for name, v in s.items()))  # fmt: skip
+                print(f"{run} {world}: S(i) between seeds {seeds[0]} and {seeds[1]}: max "
+                      f"{100 * s[k]:.3f} % ({k})")
 
 
-def _truth(log: Path) -> Calibration:
-    from floorcal.log.mcap_io import read_session
-
-    truth = truth_of(read_session(log, topics=[]))
-    assert truth is not None
-    return truth
+def _flat(result: Calibration) -> dict[str, float]:
+    """The optimised parameters by name (B is 1 / l, not one of them)."""
+    return {n: v for n, v in result.flat().items() if not n.endswith(".separation")}
 
 
 if __name__ == "__main__":

@@ -1,14 +1,22 @@
 """Cost of one objective evaluation at the paper's workload and at the default's.
 
 Paper workload: a 350 s paper-like simulated session, every 100th scan of each
-of the two lasers (35 scan times x 2 lasers), 2.5 cm grid. Target (issue:
-calibration engine): one I(m) evaluation under 4 ms per core.
+of the two lasers (35 scan times x 2 lasers), 2.5 cm grid, the virtual
+projection with 1024 virtual beams. Target (issue: paper preset speed): one
+I(m) evaluation in 3 ms or less on the 2-core machine, all cores. Each figure
+is the best and the median of ``ROUNDS`` rounds of ``CALLS`` evaluations; the
+breakdown (one thread) times the robot poses and the virtual scans alone, the
+rest is tracing the beams and summing I(m). The machine's load average is
+printed: other work on it slows every figure.
 Run: python benchmarks/bench_objective.py
 """
 
 from __future__ import annotations
 
+import os
+import statistics
 import time
+from collections.abc import Callable
 from dataclasses import replace
 
 import numba
@@ -16,23 +24,49 @@ import numpy as np
 
 from floorcal.calib.config import load_robot_config, settings_for
 from floorcal.calib.crispness import CrispnessObjective
+from floorcal.calib.geometry import scan_poses
 from floorcal.calib.grid import unpack
 from floorcal.calib.objective import MapObjective
 from floorcal.calib.params import truth_of
 from floorcal.calib.problem import build_problem
 from floorcal.sim import SimConfig, simulate
 
+ROUNDS = 9
+CALLS = 40
+TARGET_MS = 3.0  # the paper's workload, all cores
 
-def best_of(fn, repeats: int = 5, inner: int = 40) -> float:
-    """Best mean time of ``inner`` calls over ``repeats`` rounds, in seconds per call."""
+
+def timings(fn: Callable[[], object], rounds: int = ROUNDS, calls: int = CALLS) -> list[float]:
+    """Mean time per call (s) of each of ``rounds`` rounds of ``calls`` calls."""
     fn()
     times = []
-    for _ in range(repeats):
+    for _ in range(rounds):
         t0 = time.perf_counter()
-        for _ in range(inner):
+        for _ in range(calls):
             fn()
-        times.append((time.perf_counter() - t0) / inner)
-    return min(times)
+        times.append((time.perf_counter() - t0) / calls)
+    return times
+
+
+def best_of(fn: Callable[[], object], repeats: int = 5, inner: int = 40) -> float:
+    """Best mean time of ``inner`` calls over ``repeats`` rounds, in seconds per call."""
+    return min(timings(fn, repeats, inner))
+
+
+def ms(times: list[float]) -> str:
+    return f"best {1e3 * min(times):.2f} ms, median {1e3 * statistics.median(times):.2f} ms"
+
+
+def breakdown(objective: MapObjective, x: np.ndarray) -> str:
+    """One thread: the robot poses, the virtual scans, and the rest of an evaluation."""
+    wheel = objective.rows(x)[0]
+    args = objective.pose_args()
+    poses = min(timings(lambda: scan_poses(wheel, *args)))
+    # virtual_scans computes the poses twice: for the tables and for their reference poses.
+    tables = min(timings(lambda: objective.virtual_scans(x))) - 2 * poses
+    whole = min(timings(lambda: objective.information(x)))
+    return (f"poses {1e3 * poses:.2f} ms, virtual scans {1e3 * tables:.2f} ms, "
+            f"tracing and I(m) {1e3 * (whole - poses - tables):.2f} ms")  # fmt: skip
 
 
 def main() -> None:
@@ -42,23 +76,26 @@ def main() -> None:
     robot = load_robot_config(None)
     paper = settings_for("paper", robot)
     cores = numba.config.NUMBA_NUM_THREADS
-    print(f"machine: {cores} cores (numba threads)")
+    print(f"machine: {cores} cores (numba threads), load average {os.getloadavg()[0]:.2f}")
     for projection in ("virtual", "rays"):
         problem = build_problem(session, robot, replace(paper, projection=projection))
         x = problem.space.vector(truth)
         n_free, n_occ = unpack(MapObjective(problem).map(x), problem.grid)
         visits = int(n_free.sum() + n_occ.sum())
         scan_times = len(np.unique(problem.scans.group))
+        print(f"I(m) {projection}: {scan_times} scan times x {len(problem.space.lasers)} lasers, "
+              f"{problem.grid.width}x{problem.grid.height} grid, {visits / 1e6:.2f} M cell "
+              "updates")  # fmt: skip
         for threads in (1, cores):
             numba.set_num_threads(threads)
             objective = MapObjective(problem, threads=threads)
-            t = best_of(lambda objective=objective, x=x: objective.information(x))
-            print(
-                f"I(m) {projection:7s} {scan_times} scan times x {len(problem.space.lasers)} "
-                f"lasers, {problem.grid.width}x{problem.grid.height} grid, {visits / 1e6:.2f} M "
-                f"cell updates: {threads} thread(s) {1e3 * t:.2f} ms/evaluation wall = "
-                f"{1e3 * t * threads:.2f} ms of core time"
-            )
+            times = timings(lambda objective=objective, x=x: objective.information(x))
+            targeted = projection == "virtual" and threads == cores
+            target = f" (target {TARGET_MS:g} ms)" if targeted else ""
+            print(f"  {threads} thread(s): {ms(times)} per evaluation (wall){target}")
+        if projection == "virtual":
+            numba.set_num_threads(1)
+            print(f"  1 thread, best: {breakdown(MapObjective(problem, threads=1), x)}")
     numba.set_num_threads(cores)
     default = settings_for("default", robot)
     refine = build_problem(session, robot, replace(default, scan_step=default.refine_scan_step))

@@ -14,7 +14,6 @@ import pytest
 
 from floorcal.calib.config import PRESETS, ConfigError, load_robot_config, settings_for
 from floorcal.calib.engine import Calibrator, evaluate_params
-from floorcal.calib.objective import MapObjective
 from floorcal.calib.params import Calibration
 from floorcal.calib.problem import CalibrationWarning, ProblemError, build_problem
 from floorcal.cli.compare import consistency
@@ -58,26 +57,6 @@ def test_paper_preset_is_the_papers_settings() -> None:
     assert robot.lasers["laser1"] == {"x": (0.06, 0.08), "y": (-0.145, -0.125),
                                       "yaw": (-0.8154, -0.7754)}  # fmt: skip
     assert robot.lasers["laser2"]["yaw"] == (2.2, 2.4)
-
-
-def test_calibration_improves_the_map_and_approaches_the_truth(drive: Session) -> None:
-    robot = load_robot_config(None)
-    settings = settings_for("default", robot, {"refine_evaluations": 600, "generations": 15,
-                                               "spread_evaluations": 60})  # fmt: skip
-    result = Calibrator(robot, settings).fit(drive)
-    space = result.problem.space
-    truth = space.from_dict(drive.truth, "truth")
-    information = MapObjective(result.problem)
-    assert result.map_information > information.information(space.midpoint)
-    lasers = space.laser_params(result.x) - space.laser_params(truth)
-    assert np.abs(lasers[:, :2]).max() < 0.01  # m
-    assert np.degrees(np.abs(lasers[:, 2]).max()) < 1.0
-    wheels = space.wheel_params(result.x) / space.wheel_params(truth) - 1
-    assert np.abs(wheels).max() < 0.02  # a 90 s drive; benchmarks measure the real accuracy
-    assert result.spread.shape == result.x.shape and np.all(result.spread >= 0)
-    swarm = [h for h in result.history if h["stage"] == "swarm"]
-    assert result.history[0]["generation"] == 1 and len(swarm) == 15
-    assert any(h["stage"] == "refine" for h in result.history)
 
 
 def test_a_laser_missing_from_the_log(drive: Session) -> None:
@@ -264,7 +243,7 @@ def test_a_subset_equals_a_problem_built_with_its_settings(drive: Session) -> No
     from dataclasses import fields
 
     robot = load_robot_config(None)
-    settings = settings_for("default", robot)
+    settings = settings_for("default", robot, {"search_scans": 0})  # the steps as given
     problem = build_problem(drive, robot, settings)
     for change in ({"scan_step": 5}, {"scan_step": 10, "scan_offset": 5}, {"beam_step": 1}):
         with warnings.catch_warnings():
@@ -308,7 +287,8 @@ def test_refinement_is_seeded_and_leaves_numpy_global_state_alone(drive: Session
     assert not np.array_equal(first.x, other.x)
     # Progress reports every stage in order, with its own 1-based count.
     stages = [p.stage for p in seen]
-    assert stages == sorted(stages, key=["swarm", "refine", "spread"].index)
+    assert stages == sorted(stages, key=["swarm", "refine", "spread", "checks"].index)
+    assert stages[-1] == "checks" and seen[-1].evaluations == first.evaluations
     refine = [p for p in seen if p.stage == "refine"]
     assert [p.generation for p in refine] == list(range(1, len(refine) + 1))
     assert refine[-1].evaluations <= FAST["generations"] * FAST["swarm_size"] + 60

@@ -118,7 +118,7 @@ def test_the_listed_default_departures_are_the_real_ones() -> None:
     for name, value in named.items():
         assert yaml.safe_load(value) == getattr(PRESETS["default"], name)
     words = ["zero", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten",
-             "eleven", "twelve"]  # fmt: skip
+             "eleven", "twelve", "thirteen"]  # fmt: skip
     assert words.index(listed.group(1)) == len(differ)
 
 
@@ -242,7 +242,7 @@ def test_setting_values_that_mean_the_same_are_accepted() -> None:
          "single_floor: unknown material 'marbel' (did you mean 'marble'?)"),
         ("world: paper_rom\n",
          "world: no such built-in world or world file 'paper_rom' "
-         "(did you mean 'paper_room'? built-in worlds: paper_room, six_floors)"),
+         "(did you mean 'paper_room'? built-in worlds: l_office, paper_room, six_floors)"),
     ],
 )  # fmt: skip
 def test_typos_in_the_simulator_config(tmp_path: Path, text: str, expected: str) -> None:
@@ -278,5 +278,5 @@ def test_simulate_command_with_an_unknown_world(
     err = capsys.readouterr().err.strip()
     assert "\n" not in err
     assert err.endswith("nope: no such built-in world or world file "
-                        "(built-in worlds: paper_room, six_floors)"), err  # fmt: skip
+                        "(built-in worlds: l_office, paper_room, six_floors)"), err  # fmt: skip
     assert not out.exists()

@@ -76,14 +76,21 @@ def test_json_has_the_contract_shape_and_round_trips(calibrated):
         _numbers(entry, LASER)
     assert type(data["map_information"]) is float
     assert data["map_information"] == pytest.approx(result.map_information)
-    assert type(data["evaluations"]) is int and data["evaluations"] == 2 * 3 * 12
+    # Two swarms of 3 x 12, then the result and the nominal point and two probes of each
+    # of the 12 parameters (the checks of what the log determines).
+    size = result.problem.space.size
+    assert type(data["evaluations"]) is int and data["evaluations"] == 2 * 3 * 12 + 2 + 2 * size
     assert type(data["elapsed_s"]) is float and data["elapsed_s"] > 0
     assert [h["generation"] for h in data["history"]] == [1, 2, 3]
     for h in data["history"]:
         assert {"generation", "best", "mean"} <= set(h)  # the contract's, plus stage etc.
-        assert h["stage"] == "swarm" and h["map_information"] == pytest.approx(h["best"])
+        assert h["stage"] == "swarm" and 0 < h["map_information"] < 2  # of the reported map
         assert type(h["best"]) is float and h["mean"] <= h["best"] + 1e-12
-    assert data["history"][-1]["best"] == pytest.approx(data["map_information"])
+    # The paper preset optimises I(m) of its own scans (every 100th, virtual); the reported
+    # map_information is of the one defined map (every 5th scan, rays).
+    assert data["objective"] == "map_information" and data["map"]["projection"] == "rays"
+    assert data["history"][-1]["best"] == pytest.approx(data["objective_value"])
+    assert data["history"][-1]["map_information"] == pytest.approx(data["map_information"])
 
 
 def test_json_added_keys(calibrated):
@@ -107,7 +114,7 @@ def test_json_added_keys(calibrated):
     for r in data["restarts"]:
         assert set(r) == {"objective_value", "floors", "lasers"}
     assert max(r["objective_value"] for r in data["restarts"]) == pytest.approx(
-        data["map_information"]
+        data["objective_value"]
     )
 
 
@@ -308,7 +315,15 @@ def test_parameter_table_rows(calibrated):
     floor = space.floors[0]
     assert errors[f"{floor}.Rl"].endswith(" %")
     assert errors[f"{floor}.B"].endswith(" %")
-    assert all(cell.endswith((" %", " mm", " deg")) for cell in table.columns[2].cells)
+    # A parameter the log does not determine shows that instead of a spread.
+    keys = {"Rl": "left_radius", "Rr": "right_radius", "l": "inv_separation",
+            "B": "inv_separation", "x": "x", "y": "y", "yaw": "yaw"}  # fmt: skip
+    for name, cell in zip(names, table.columns[2].cells, strict=True):
+        owner, symbol = name.rsplit(".", 1)
+        if f"{owner}.{keys[symbol]}" in result.undetermined:
+            assert cell.startswith("not determined ("), (name, cell)
+        else:
+            assert cell.endswith((" %", " mm", " deg")), (name, cell)
     assert errors["laser1.x"].endswith(" mm") and errors["laser1.yaw"].endswith(" deg")
     laser_x = result.params["lasers"]["laser1"]["x"] - truth["lasers"]["laser1"]["x"]
     assert float(errors["laser1.x"].split()[0]) == pytest.approx(1000 * laser_x, abs=0.01)

@@ -151,6 +151,99 @@ def test_ackley_10d_converges():
     assert -res.best_f < 1e-3
 
 
+# -- topology: the informant links ----------------------------------------------------
+
+
+class LinkSpy:
+    """Wraps an optimiser's link drawing and informant choice to record, per generation,
+    the links it was redrawn to and the links the swarm moved with.
+
+    ``links[m, s]`` is True when particle m informs particle s (``_draw_links``); every
+    particle's move asks ``_best_informant(links, pbest_f, s)`` with the current links.
+    """
+
+    def __init__(self, opt: SPSO2011) -> None:
+        self.generation = 0  # the generation being evaluated (0 = the initial swarm)
+        self.drawn: dict[int, np.ndarray] = {}  # generation -> links drawn before it
+        self.used: dict[int, np.ndarray] = {}  # generation -> links its moves used
+        draw, best = opt._draw_links, opt._best_informant
+
+        def spy_draw(rng: np.random.Generator) -> np.ndarray:
+            links = draw(rng)
+            assert self.generation not in self.drawn, "links drawn twice in one generation"
+            self.drawn[self.generation] = links.copy()
+            return links
+
+        def spy_best(links: np.ndarray, pbest_f: np.ndarray, s: int) -> int:
+            seen = self.used.setdefault(self.generation, links.copy())
+            assert np.array_equal(seen, links), "links changed within a generation"
+            return best(links, pbest_f, s)
+
+        opt._draw_links = spy_draw  # type: ignore[method-assign]
+        opt._best_informant = spy_best  # type: ignore[method-assign]
+
+    def on_generation(self, stats: GenerationStats) -> None:
+        self.generation = stats.generation + 1
+
+
+def scheduled_fitness(spy: LinkSpy, outcomes: str):
+    """Every particle of generation g gets the same value: one above the best so far
+    when ``outcomes[g - 1]`` is "+" (the global best improves), equal to it for "="
+    (a tie, no strict improvement), below it for "-"."""
+    levels = [0.0]
+    for outcome in outcomes:
+        top = max(levels)
+        levels.append({"+": top + 1.0, "=": top, "-": top - 1.0}[outcome])
+    return lambda x: np.full(len(x), levels[spy.generation])
+
+
+@pytest.mark.parametrize("asynchronous", [True, False])
+def test_links_are_kept_while_the_best_improves_and_redrawn_when_it_does_not(asynchronous):
+    """Reference rule (docs/method.md): the links are drawn before the first iteration
+    and redrawn after every iteration in which the global best did not strictly
+    improve; after an improving one the swarm keeps its links."""
+    outcomes = "++-+=+--++-"  # of generations 1, 2, ...
+    opt = SPSO2011(*box(3, 1.0), swarm_size=8, seed=11, asynchronous=asynchronous)
+    spy = LinkSpy(opt)
+    res = opt.maximise(scheduled_fitness(spy, outcomes), len(outcomes) + 1, spy.on_generation)
+    bests = [h.best for h in res.history]
+    assert [b > a for a, b in itertools.pairwise(bests)] == [o == "+" for o in outcomes]
+
+    redrawn = [1] + [g + 1 for g, o in enumerate(outcomes, start=1) if o != "+"]
+    redrawn = [g for g in redrawn if g <= len(outcomes)]  # none after the last generation
+    assert sorted(spy.drawn) == redrawn
+    assert sorted(spy.used) == list(range(1, len(outcomes) + 1))
+    for g in range(1, len(outcomes) + 1):
+        if g in spy.drawn:  # the swarm moves with the links just drawn ...
+            np.testing.assert_array_equal(spy.used[g], spy.drawn[g])
+        if g > 1 and outcomes[g - 2] == "+":  # ... and keeps them after an improvement
+            np.testing.assert_array_equal(spy.used[g], spy.used[g - 1])
+        elif g > 1:  # a fresh draw (two draws of 8 x 8 links coincide with chance ~1e-16)
+            assert not np.array_equal(spy.used[g], spy.used[g - 1]), g
+
+
+def test_drawn_links_have_the_reference_probability_and_self_links():
+    opt = SPSO2011(*box(2, 1.0), swarm_size=40, informants=3)
+    links = np.array([opt._draw_links(np.random.default_rng(k)) for k in range(50)])
+    assert links[:, np.arange(40), np.arange(40)].all()  # each particle informs itself
+    off = links[:, ~np.eye(40, dtype=bool)]
+    # 50 x 1560 links drawn with p = 1 - (39/40)^3 = 0.0731: the mean within 4 sigma.
+    p = link_probability(40, 3)
+    assert abs(off.mean() - p) < 4 * math.sqrt(p * (1 - p) / off.size)
+
+
+def test_best_informant_reads_who_informs_the_particle():
+    """``links[m, s]``: m informs s. The best informant of s is the informer with the
+    highest personal best, the lowest index among equals."""
+    links = np.eye(5, dtype=bool)
+    links[[1, 3, 4], 2] = True  # 1, 3, 4 (and 2 itself) inform 2
+    links[2, 0] = True  # 2 informs 0
+    pbest = np.array([9.0, 1.0, 0.0, 5.0, 5.0])
+    assert SPSO2011._best_informant(links, pbest, 2) == 3
+    assert SPSO2011._best_informant(links, pbest, 0) == 0  # its own 9 beats 2's 0
+    assert SPSO2011._best_informant(links, pbest, 1) == 1  # informed by itself only
+
+
 # -- bookkeeping -----------------------------------------------------------------------
 
 

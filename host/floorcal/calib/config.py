@@ -22,7 +22,7 @@ import yaml
 from floorcal.errors import FloorcalError
 from floorcal.yaml_file import first_unknown, read_yaml, suggestion
 
-SECTIONS = ("odometry", "floors", "lasers", "calibration")
+SECTIONS = ("odometry", "floors", "lasers", "nominal", "calibration")
 WHEEL_KEYS = ("left_radius", "right_radius", "inv_separation")
 LASER_KEYS = ("x", "y", "yaw")
 
@@ -43,10 +43,26 @@ class RobotConfig:
     lasers: dict[str, dict[str, Bounds]]
     calibration: dict[str, Any] = field(default_factory=dict)
     source: str = "built-in default robot"
+    # The parameters a result is compared with (``nominal:``, same shape as the bounds'
+    # sections with one number per key); a parameter not given is its box midpoint.
+    nominal: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def wheel_bounds(self, floor: str) -> dict[str, Bounds]:
         """Bounds of (Rl, Rr, l) on ``floor``: the shared ones with its overrides."""
         return {**self.odometry, **self.floors.get(floor, {})}
+
+    def nominal_wheels(self, floor: str) -> tuple[float, ...]:
+        """Nominal (Rl, Rr, l) on ``floor``: given, else the middle of its bounds."""
+        given = {**self.nominal.get("odometry", {}),
+                 **self.nominal.get("floors", {}).get(floor, {})}  # fmt: skip
+        bounds = self.wheel_bounds(floor)
+        return tuple(given.get(k, 0.5 * sum(bounds[k])) for k in WHEEL_KEYS)
+
+    def nominal_laser(self, laser: str) -> tuple[float, ...]:
+        """Nominal (x, y, yaw) of ``laser``: given, else the middle of its bounds."""
+        given = self.nominal.get("lasers", {}).get(laser, {})
+        bounds = self.lasers[laser]
+        return tuple(given.get(k, 0.5 * sum(bounds[k])) for k in LASER_KEYS)
 
 
 @dataclass(frozen=True)
@@ -61,6 +77,7 @@ class CalibrationSettings:
     virtual_beams: int = 1024  # beams over 360 degrees of the virtual scan
     objective: str = "map_information"  # or "crispness" (floorcal.calib.crispness)
     crisp_resolution: float = 0.01  # m, cell of the crispness splat grid
+    window_turn: float = 0.0  # rad of turning per window of the crispness; 0 = whole drive
     swarm_size: int = 40
     informants: int = 3
     generations: int = 40  # swarm evaluations, the initial one included
@@ -68,8 +85,11 @@ class CalibrationSettings:
     restarts: int = 1  # independent swarms (their spread is the reported uncertainty)
     refine_evaluations: int = 0  # CMA-ES evaluations after the swarm; 0 = none (paper)
     refine_scan_step: int = 10  # scans of the refinement stage: every n-th
+    search_scans: int = 0  # at least this many scans per laser in the search (0: scan_step)
+    refine_scans: int = 0  # at least this many per laser in the refinement (0: its step)
     refine_sigma: float = 0.05  # CMA-ES initial step, as a fraction of each bound range
-    spread_evaluations: int = 0  # per half of the split-half spread (refinement only)
+    spread_evaluations: int = 0  # per block of the jackknife spread (refinement only)
+    spread_blocks: int = 8  # stretches of the drive left out in turn by the jackknife
     scan_offset: int = 0  # first scan used (every scan_step-th from here)
     beam_step: int = 1  # use every n-th beam of each scan
     min_floor_run_s: float = 0.0  # /floor/class runs shorter than this join the floor before
@@ -94,6 +114,8 @@ class CalibrationSettings:
         ):
             if getattr(self, key) < 1:
                 raise bad(key, "must be 1 or more")
+        if self.spread_blocks < 2:
+            raise bad("spread_blocks", "must be 2 or more")
         if self.swarm_size < 2:
             raise bad("swarm_size", "must be 2 or more")
         if self.median_window < 1 or self.median_window % 2 == 0:
@@ -106,8 +128,12 @@ class CalibrationSettings:
             raise bad("objective", f"= {self.objective!r} must be 'map_information' or 'crispness'")
         if not (math.isfinite(self.crisp_resolution) and 0.001 <= self.crisp_resolution <= 0.1):
             raise bad("crisp_resolution", "must be between 0.001 and 0.1 m")
+        if self.search_scans < 0 or self.refine_scans < 0:
+            raise bad("search_scans", "and refine_scans must be 0 (no minimum) or more")
         if self.refine_evaluations < 0 or self.spread_evaluations < 0 or self.scan_offset < 0:
             raise bad("refine_evaluations", "and spread_evaluations, scan_offset must be >= 0")
+        if not (math.isfinite(self.window_turn) and self.window_turn >= 0):
+            raise bad("window_turn", "must be 0 (the whole drive) or more radians")
         if not 0 < self.refine_sigma <= 1:
             raise bad("refine_sigma", "must be in (0, 1]")
         if not (math.isfinite(self.min_floor_run_s) and self.min_floor_run_s >= 0):
@@ -124,7 +150,7 @@ PRESETS: dict[str, CalibrationSettings] = {
     # as the fitness, no refinement.
     "paper": CalibrationSettings(),
     # Measured best (docs/calibration.md): the swarm on crispness over every
-    # 40th scan, CMA-ES refinement over every 5th (every 2nd beam), split-half spread.
+    # 40th scan, CMA-ES refinement over every 5th (every 2nd beam), block-jackknife spread.
     "default": CalibrationSettings(
         objective="crispness",
         projection="rays",
@@ -136,6 +162,9 @@ PRESETS: dict[str, CalibrationSettings] = {
         refine_sigma=0.02,
         spread_evaluations=600,
         min_floor_run_s=2.0,
+        window_turn=5.0,
+        search_scans=80,
+        refine_scans=700,
     ),
 }
 DEFAULT_PRESET = "default"
@@ -211,7 +240,35 @@ def parse_robot_config(data: Any, where: str) -> RobotConfig:
         lasers[str(name)] = {k: _bounds(where, f"lasers.{name}.{k}", pose[k]) for k in LASER_KEYS}
     calibration = _mapping(where, "calibration", data.get("calibration"))
     _known_keys(where, calibration, SETTING_NAMES, "calibration")
-    return RobotConfig(odometry, floors, lasers, dict(calibration), where)
+    nominal = _nominal(where, _mapping(where, "nominal", data.get("nominal")))
+    return RobotConfig(odometry, floors, lasers, dict(calibration), where, nominal)
+
+
+def _value(where: str, key: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ConfigError(f"Could not use config {where}: {key} must be a number, got {value!r}")
+    return float(value)
+
+
+def _nominal(where: str, data: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """The ``nominal:`` section: ``odometry`` and ``floors.NAME`` with wheel keys,
+    ``lasers.NAME`` with laser keys, one number each; any of them may be left out."""
+    _known_keys(where, data, ("odometry", "floors", "lasers"), "nominal")
+    odometry = _mapping(where, "nominal.odometry", data.get("odometry"))
+    _known_keys(where, odometry, WHEEL_KEYS, "nominal.odometry")
+    out: dict[str, dict[str, Any]] = {
+        "odometry": {k: _value(where, f"nominal.odometry.{k}", v) for k, v in odometry.items()},
+        "floors": {},
+        "lasers": {},
+    }
+    for section, keys in (("floors", WHEEL_KEYS), ("lasers", LASER_KEYS)):
+        for name, entry in _mapping(where, f"nominal.{section}", data.get(section)).items():
+            entry = _mapping(where, f"nominal.{section}.{name}", entry)
+            _known_keys(where, entry, keys, f"nominal.{section}.{name}")
+            out[section][str(name)] = {
+                k: _value(where, f"nominal.{section}.{name}.{k}", v) for k, v in entry.items()
+            }
+    return out
 
 
 def load_robot_config(path: str | Path | None) -> RobotConfig:

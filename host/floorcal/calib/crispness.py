@@ -31,15 +31,33 @@ if TYPE_CHECKING:
 @nb.njit(cache=True)
 def _crispness_one(
     wheel, laser, dphi, floor_of_interval, wanted, ia, ib, frac,
-    scan_laser, offsets, ranges, cos_a, sin_a,
+    scan_laser, offsets, ranges, cos_a, sin_a, window_start, window_end,
     grid, cell, wx, wy, width, height, x0, y0, inv_h,
 ) -> float:  # fmt: skip
-    """Crispness of one parameter vector (its wheel and laser rows); ``grid`` must be
-    zero and is left zero."""
+    """Crispness of one parameter vector (its wheel and laser rows), summed over the
+    windows of scans ``window_start[w]:window_end[w]``; ``grid`` must be zero and is
+    left zero."""
     poses = scan_poses(wheel, dphi, floor_of_interval, wanted, ia, ib, frac)
+    acc = 0.0
+    total = 0
+    for w in range(window_start.shape[0]):
+        count = _splat_window(poses, laser, scan_laser, offsets, ranges, cos_a, sin_a,
+                              window_start[w], window_end[w], grid, cell, wx, wy, width,
+                              height, x0, y0, inv_h)  # fmt: skip
+        acc += _self_density(grid, cell, wx, wy, count, width)
+        total += count
+    return acc / total if total else 0.0
+
+
+@nb.njit(cache=True, inline="always")
+def _splat_window(
+    poses, laser, scan_laser, offsets, ranges, cos_a, sin_a, first, stop,
+    grid, cell, wx, wy, width, height, x0, y0, inv_h,
+) -> int:  # fmt: skip
+    """Splat the end points of scans ``first:stop``, remembering each point's cell and
+    weights; the number of points that landed."""
     count = 0
-    # Splat every end point, remembering its cell and weights ...
-    for s in range(scan_laser.shape[0]):
+    for s in range(first, stop):
         j = scan_laser[s]
         ox, oy, c, sn = laser_frame(poses[s, 0], poses[s, 1], poses[s, 2],
                                     laser[j, 0], laser[j, 1], laser[j, 2])  # fmt: skip
@@ -62,7 +80,13 @@ def _crispness_one(
             wx[count] = ax
             wy[count] = ay
             count += 1
-    # ... then sum each point's weights times the density it landed on, and clear.
+    return count
+
+
+@nb.njit(cache=True, inline="always")
+def _self_density(grid, cell, wx, wy, count, width) -> float:
+    """Sum over the ``count`` splatted points of their weights times the density they
+    landed on; clears the grid."""
     acc = 0.0
     for i in range(count):
         k = cell[i]
@@ -77,13 +101,13 @@ def _crispness_one(
         grid[k + 1] = 0.0
         grid[k + width] = 0.0
         grid[k + width + 1] = 0.0
-    return acc / count if count else 0.0
+    return acc
 
 
 @nb.njit(cache=True, parallel=True)
 def _crispness_batch(
     wheels, lasers, dphi, floor_of_interval, wanted, ia, ib, frac,
-    scan_laser, offsets, ranges, cos_a, sin_a,
+    scan_laser, offsets, ranges, cos_a, sin_a, window_start, window_end,
     grids, cells, wxs, wys, width, height, x0, y0, inv_h, out,
 ) -> None:  # fmt: skip
     n_threads = grids.shape[0]
@@ -91,7 +115,7 @@ def _crispness_batch(
         for m in range(t, wheels.shape[0], n_threads):
             out[m] = _crispness_one(
                 wheels[m], lasers[m], dphi, floor_of_interval, wanted, ia, ib, frac,
-                scan_laser, offsets, ranges, cos_a, sin_a,
+                scan_laser, offsets, ranges, cos_a, sin_a, window_start, window_end,
                 grids[t], cells[t], wxs[t], wys[t], width, height, x0, y0, inv_h,
             )  # fmt: skip
 
@@ -108,6 +132,7 @@ class CrispnessObjective(ScanGeometry):
         self._width = int(math.ceil(spec.width * spec.resolution / self.resolution)) + 2
         self._height = int(math.ceil(spec.height * spec.resolution / self.resolution)) + 2
         self._grids = np.zeros((self.threads, self._width * self._height), dtype=np.float32)
+        self._window_start, self._window_end = problem.windows(problem.settings.window_turn)
         n = problem.scans.ranges.size
         self._cells = np.empty((self.threads, n), dtype=np.int64)
         self._wx = np.empty((self.threads, n), dtype=np.float32)
@@ -120,6 +145,7 @@ class CrispnessObjective(ScanGeometry):
         sc = p.scans
         _crispness_batch(
             *self.rows(xs), *self.pose_args(), sc.laser, sc.offsets, sc.ranges, sc.cos_a, sc.sin_a,
+            self._window_start, self._window_end,
             self._grids, self._cells, self._wx, self._wy, self._width, self._height,
             p.grid.x0, p.grid.y0,
             1.0 / self.resolution, out,

@@ -33,12 +33,16 @@ from floorcal.log.session import Session
 
 Objective = MapObjective | CrispnessObjective
 
+# The jackknife's refinements start at the optimum and move by about the standard error:
+# a smaller first step than the refinement's lets them converge within their budget.
+SPREAD_SIGMA = 0.25
+
 
 @dataclass
 class Progress:
     """What a progress display gets after every generation (swarm) or iteration (refine)."""
 
-    stage: str  # "swarm", "refine" or "spread"
+    stage: str  # "swarm", "refine", "spread" or "checks" (the nominal point and the checks)
     restart: int
     restarts: int
     generation: int  # 1-based within the stage
@@ -106,6 +110,21 @@ class CalibrationResult:
     settings: CalibrationSettings = field(default_factory=CalibrationSettings)
     warnings: list[str] = field(default_factory=list)
     at_bound: list[str] = field(default_factory=list)  # FLOOR.KEY / LASER.KEY names
+    objective_value: float = math.nan  # the optimised objective at x, on its last stage's scans
+    nominal_objective_value: float = math.nan  # ... at the nominal parameters
+    nominal_map_information: float = math.nan  # I(m) of the reported map, nominal parameters
+    determination: dict[str, Determination] = field(default_factory=dict)  # by FLOOR.KEY name
+
+    @property
+    def undetermined(self) -> list[str]:
+        """Names of the parameters the log does not determine."""
+        return [name for name, d in self.determination.items() if not d.determined]
+
+    @property
+    def nominal(self) -> Calibration:
+        space = self.problem.space
+        where = f"nominal parameters of {self.problem.source}"
+        return space.calibration(space.nominal_point, where)
 
     @property
     def calibration(self) -> Calibration:
@@ -132,9 +151,56 @@ class CalibrationResult:
         return {"floors": floors, "lasers": lasers}
 
 
-def report_settings(settings: CalibrationSettings) -> CalibrationSettings:
-    """Settings of the map whose I(m) is reported: the search stage's scans, every beam."""
-    return replace(settings, beam_step=1)
+REPORT_SCAN_STEP = 5
+"""The map every reported I(m) is of, whatever the preset: every 5th scan of each laser,
+every beam, each traced from its own laser (``rays``), on the settings' grid."""
+
+UNDETERMINED_FRACTION = 0.1
+"""A parameter whose spread exceeds this fraction of its search range is not determined."""
+
+MIN_BLOCKS = 3
+"""A floor seen in fewer of the jackknife's stretches than this is not determined: leaving
+out the one stretch that holds it says nothing about how well the others would."""
+
+FLAT_STEP = 0.1  # fraction of a parameter's search range probed either side of the result
+FLAT_DROP = 1e-3  # relative fall of the objective over FLAT_STEP below which it is flat
+HISTORY_MAPS = 16  # history entries (evenly spaced, and the last) whose I(m) is computed
+
+
+def report_problem(problem: Problem) -> Problem:
+    """The problem of the map every reported I(m) and picture is of (:data:`REPORT_SCAN_STEP`)."""
+    return problem.subset(scan_step=REPORT_SCAN_STEP, scan_offset=0, beam_step=1,
+                          projection="rays")  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Determination:
+    """How well the log determines one parameter (calibration.json ``determination``)."""
+
+    spread_fraction: float  # spread / search range
+    objective_drop: float  # relative fall of the objective FLAT_STEP of the range either side
+    at_bound: bool
+    blocks: int = MIN_BLOCKS  # jackknife stretches that hold its floor (all, for a laser)
+
+    @property
+    def determined(self) -> bool:
+        return (self.spread_fraction <= UNDETERMINED_FRACTION and self.blocks >= MIN_BLOCKS
+                and self.objective_drop >= FLAT_DROP and not self.at_bound)  # fmt: skip
+
+    def reasons(self) -> list[str]:
+        """Why it is not determined, apart from the bound (warned about on its own)."""
+        out = []
+        if not self.spread_fraction <= UNDETERMINED_FRACTION:
+            out.append(f"its spread is {100 * self.spread_fraction:.0f} % of its search range "
+                       f"(more than {100 * UNDETERMINED_FRACTION:g} %)")  # fmt: skip
+        if self.blocks < MIN_BLOCKS:
+            out.append(f"its floor is seen in only {self.blocks} of the stretches of the drive "
+                       f"its spread is measured over (fewer than {MIN_BLOCKS})")  # fmt: skip
+        if not self.objective_drop >= FLAT_DROP:
+            out.append(f"the objective falls by only {100 * self.objective_drop:.2g} % "
+                       f"{100 * FLAT_STEP:g} % of its range either side (less than "
+                       f"{100 * FLAT_DROP:g} %)")  # fmt: skip
+        return out
 
 
 def trajectory(problem: Problem, x: np.ndarray) -> np.ndarray:
@@ -205,30 +271,31 @@ class Calibrator:
             return CrispnessObjective(problem, threads=self.settings.threads)
         return MapObjective(problem, threads=self.settings.threads)
 
-    def _planned_evaluations(self) -> int:
+    def _planned_evaluations(self, size: int) -> int:
+        """Evaluations planned over all stages for ``size`` parameters (a stage may stop
+        early)."""
         s = self.settings
         swarm = s.restarts * s.generations * s.swarm_size
         refine = s.restarts * s.refine_evaluations
-        spread = 2 * s.spread_evaluations if s.refine_evaluations and s.restarts == 1 else 0
-        return swarm + refine + spread
+        jackknife = s.refine_evaluations and s.spread_evaluations and s.restarts == 1
+        spread = s.spread_blocks * s.spread_evaluations if jackknife else 0
+        checks = 2 + 2 * size  # the result and the nominal point, then two probes each
+        return swarm + refine + spread + checks
 
     def fit(self, session: Session) -> CalibrationResult:
         """Calibrate ``session``; its errors and warnings name ``session.source``."""
         start = time.perf_counter()
         s = self.settings
         problem = self.prepare(session)
-        tally = _Tally(self.progress, s, self._planned_evaluations(), start)
+        tally = _Tally(self.progress, s, self._planned_evaluations(problem.space.size), start)
         search = self._objective(problem)
-        refine = (
-            self._objective(problem.subset(scan_step=s.refine_scan_step))
-            if s.refine_evaluations
-            else None
-        )
+        refine_problem = problem.refinement()
+        refine = self._objective(refine_problem) if s.refine_evaluations else None
         runs = [self._run(problem.space, search, refine, r, tally) for r in range(s.restarts)]
         best = int(np.argmax([run.result.value for run in runs]))
         restarts_x = np.array([problem.space.from_unit(run.result.u) for run in runs])
         x = restarts_x[best]
-        spread = self._spread(problem, runs, x, tally)
+        spread = self._spread(refine_problem, runs, x, tally)
         at_bound = problem.space.at_bound(x)
         for name, value, side, bound in at_bound:
             problem.warn(
@@ -236,9 +303,20 @@ class Calibrator:
                 f"range of its {side} bound {bound:g}: the optimum may lie outside the bounds "
                 "(widen them and calibrate again) or the log may not determine it"
             )
+        final = refine if refine is not None else search
+        nominal = problem.space.nominal_point
+        values = final(np.stack([x, nominal]))
+        tally.done += 2
+        determination = self._determination(problem.space, final, x, float(values[0]), spread,
+                                            {name for name, *_ in at_bound}, tally,
+                                            self._floor_blocks(refine_problem))  # fmt: skip
+        # The last progress report counts the nominal point and the checks too.
+        tally.report("checks", 0, 1, 1, float(values[0]), float(values[0]), tally.done)
+        for name, d in determination.items():
+            if d.reasons():
+                problem.warn(f"{name} is not determined by the log: {' and '.join(d.reasons())}")
 
-        # The reported figure is the paper's I(m) of the search stage's scans, every beam.
-        report = problem.subset(beam_step=report_settings(s).beam_step)
+        report = report_problem(problem)
         information = MapObjective(report, threads=s.threads)
         grid_counts = information.map(x)
         history = self._history(runs[best].trace, information)
@@ -246,7 +324,7 @@ class Calibrator:
             problem=report,
             x=x,
             map_information=information.information(x),
-            evaluations=search.evaluations + (refine.evaluations if refine else 0),
+            evaluations=tally.done,
             elapsed_s=time.perf_counter() - start,
             history=history,
             spread=spread,
@@ -258,7 +336,53 @@ class Calibrator:
             settings=s,
             warnings=list(problem.warnings),
             at_bound=[name for name, *_ in at_bound],
+            objective_value=float(values[0]),
+            nominal_objective_value=float(values[1]),
+            nominal_map_information=information.information(nominal),
+            determination=determination,
         )
+
+    def _floor_blocks(self, problem: Problem) -> np.ndarray:
+        """Per floor, how many of the jackknife's stretches of the drive hold scans taken on
+        it (all of them when the spread is not a jackknife)."""
+        s = self.settings
+        floors = len(problem.space.floors)
+        if not (s.refine_evaluations and s.spread_evaluations and s.restarts == 1):
+            return np.full(floors, MIN_BLOCKS)
+        sample = np.clip(problem.scans.sample, 0, len(problem.floor_of_interval) - 1)
+        floor_of_scan = problem.floor_of_interval[sample]
+        counts = np.zeros(floors, dtype=np.int64)
+        for block in problem.time_blocks(s.spread_blocks):
+            counts[np.unique(floor_of_scan[block])] += 1
+        return counts
+
+    @staticmethod
+    def _determination(
+        space: ParameterSpace, objective: Objective, x: np.ndarray, value: float,
+        spread: np.ndarray, at_bound: set[str], tally: _Tally, floor_blocks: np.ndarray,
+    ) -> dict[str, Determination]:  # fmt: skip
+        """Per parameter: its spread as a fraction of its range, and how much the objective
+        falls when it alone moves FLAT_STEP of its range either way (within the bounds)."""
+        width = space.width
+        probes = []
+        for i in range(space.size):
+            for sign in (-1.0, 1.0):
+                p = x.copy()
+                p[i] = np.clip(x[i] + sign * FLAT_STEP * width[i], space.lower[i], space.upper[i])
+                probes.append(p)
+        fall = value - np.asarray(objective(np.array(probes))).reshape(space.size, 2).max(axis=1)
+        tally.done += len(probes)
+        scale = abs(value) if value else 1.0
+        out = {}
+        for i, name in enumerate(space.names):
+            if width[i] == 0:  # fixed by the config (min = max): nothing to determine
+                out[name] = Determination(0.0, math.inf, False)
+                continue
+            floor = i // len(WHEEL_KEYS) if i < space.wheel_slice.stop else None
+            blocks = int(floor_blocks[floor]) if floor is not None else MIN_BLOCKS
+            out[name] = Determination(float(spread[i] / width[i]), float(fall[i] / scale),
+                                      name in at_bound, blocks)  # fmt: skip
+        return out
 
     def _run(
         self, space: ParameterSpace, search: Objective, refine: Objective | None, restart: int,
@@ -303,7 +427,7 @@ class Calibrator:
 
     def _refine(
         self, space: ParameterSpace, objective: Objective, u0: np.ndarray, evaluations: int,
-        seed: int, stage: str, restart: int, tally: _Tally,
+        seed: int, stage: str, restart: int, tally: _Tally, sigma: float | None = None,
     ) -> StageResult:  # fmt: skip
         """CMA-ES from ``u0`` in the unit cube: whole populations (each evaluated as one
         batch) while they fit in ``evaluations`` and pycma's stopping rules allow."""
@@ -320,7 +444,7 @@ class Calibrator:
             "verb_disp": 0,
             "verb_log": 0,  # no outcmaes/ files
         }
-        es = cma.CMAEvolutionStrategy(u0, self.settings.refine_sigma, options)
+        es = cma.CMAEvolutionStrategy(u0, sigma or self.settings.refine_sigma, options)
         steps = max(1, evaluations // es.popsize)
         base = tally.done
         used = 0
@@ -346,37 +470,46 @@ class Calibrator:
         self, problem: Problem, runs: list[Run], x: np.ndarray, tally: _Tally
     ) -> np.ndarray:
         """Per parameter: the restarts' standard deviation; with one refined run the
-        split-half spread; else the standard deviation of the swarm's personal bests."""
+        block jackknife over the refinement's scans (``problem``); else the standard
+        deviation of the swarm's personal bests."""
         s = self.settings
         space = problem.space
         if s.restarts > 1:
             return np.array([space.from_unit(run.result.u) for run in runs]).std(axis=0, ddof=1)
         if s.refine_evaluations and s.spread_evaluations:
-            return self._split_spread(problem, space.to_unit(x), tally)
+            return self._block_spread(problem, space.to_unit(x), tally)
         # One swarm, no refinement: the spread of its personal bests (how flat the peak is).
         return space.from_unit(runs[0].personal_bests).std(axis=0, ddof=1)
 
-    def _split_spread(self, problem: Problem, u: np.ndarray, tally: _Tally) -> np.ndarray:
-        """Split-half spread: refine on the odd and on the even scans of the refinement set.
+    def _block_spread(self, problem: Problem, u: np.ndarray, tally: _Tally) -> np.ndarray:
+        """Delete-a-block jackknife over time: the refinement repeated from ``u`` with each
+        of ``spread_blocks`` consecutive stretches of the drive left out in turn.
 
-        Two half-sample estimates a and b: the full estimate's standard deviation
-        is about |a - b| / 2.
+        Blocks of the drive, unlike interleaved scans, each carry their own wheel slip
+        and drift, so the spread of the K leave-one-out estimates t_k measures how much
+        the result depends on the drive: the standard error is
+        sqrt((K - 1) / K * sum_k (t_k - mean t)^2).
         """
         s = self.settings
         space = problem.space
-        halves = []
-        for k, offset in enumerate((0, s.refine_scan_step)):
-            half = problem.subset(scan_step=2 * s.refine_scan_step, scan_offset=offset)
-            result = self._refine(space, self._objective(half), u, s.spread_evaluations,
-                                  s.seed + 1000 + k, "spread", 0, tally)  # fmt: skip
-            halves.append(space.from_unit(result.u))
-        return np.abs(halves[0] - halves[1]) / 2.0
+        estimates = []
+        for k, block in enumerate(problem.time_blocks(s.spread_blocks)):
+            rest = problem.leave_out(block)
+            result = self._refine(space, self._objective(rest), u, s.spread_evaluations,
+                                  s.seed + 1000 + k, "spread", 0, tally,
+                                  s.refine_sigma * SPREAD_SIGMA)  # fmt: skip
+            estimates.append(space.from_unit(result.u))
+        t = np.array(estimates)
+        blocks = len(t)
+        return np.sqrt((blocks - 1) / blocks * ((t - t.mean(axis=0)) ** 2).sum(axis=0))
 
     @staticmethod
     def _history(
         trace: list[TracePoint], information: MapObjective, most: int = 60
     ) -> list[dict[str, Any]]:
-        """Generations (swarm) then iterations (refine) of one run, with the I(m) of the best.
+        """Generations (swarm) then iterations (refine) of one run, with the I(m) of the best
+        at HISTORY_MAPS evenly spaced entries and the last (``None`` elsewhere: each costs a
+        map of the reported scans).
 
         ``best`` and ``mean`` are the optimised objective's values; for the paper's
         preset that is I(m) itself. Long refinements are thinned to ``most`` entries.
@@ -386,15 +519,18 @@ class Calibrator:
         if len(refine) > most:
             keep = np.unique(np.linspace(0, len(refine) - 1, most).round().astype(int))
             refine = [refine[k] for k in keep]
+        entries = swarm + refine
+        mapped = set(np.linspace(0, len(entries) - 1, HISTORY_MAPS).round().astype(int).tolist())
         history = []
         cache: dict[bytes, float] = {}
-        for k, t in enumerate(swarm + refine):
+        for k, t in enumerate(entries):
             key = t.x.tobytes()
-            if key not in cache:
+            if k in mapped and key not in cache:
                 cache[key] = information.information(t.x)
+            mi = cache.get(key) if k in mapped else None
             history.append({"generation": k + 1, "stage": t.stage, "best": t.best,
                             "mean": t.mean, "evaluations": t.evaluations,
-                            "map_information": cache[key]})  # fmt: skip
+                            "map_information": mi})  # fmt: skip
         return history
 
 
@@ -415,7 +551,9 @@ def evaluate_params(
 ) -> CalibrationResult:
     """The map and I(m) of ``session`` built with fixed parameters (no optimisation)."""
     start = time.perf_counter()
-    problem = build_problem(session, _fixed_config(calibration), report_settings(settings))
+    report = replace(settings, scan_step=REPORT_SCAN_STEP, scan_offset=0, beam_step=1,
+                     projection="rays")  # the map of report_problem  # fmt: skip
+    problem = build_problem(session, _fixed_config(calibration), report)
     x = problem.space.vector(calibration)
     objective = MapObjective(problem, threads=settings.threads)
     counts = objective.map(x)
@@ -434,4 +572,5 @@ def evaluate_params(
         scan_poses=objective.scan_poses(x),
         settings=settings,
         warnings=list(problem.warnings),
+        nominal_map_information=math.nan,
     )

@@ -71,36 +71,42 @@ def _walk(grid, ax, ay, bx, by, major_stride, minor_stride) -> None:
     """Free update of every cell from (ax, ay) to (bx, by), ax <= bx, grid coordinates.
 
     Coordinates are cell units along the major (a->b) and minor axes; a cell's
-    index is ``major * major_stride + minor * minor_stride``.
+    index is ``major * major_stride + minor * minor_stride``. Indices are
+    unsigned: numba would otherwise test every signed index for Python's
+    negative wrap-around, a quarter of the walk's time. None is negative: both
+    ends lie inside the grid and the fixed-point minor coordinate, truncated
+    towards zero, stays between them.
     """
+    major = nb.uint64(major_stride)
+    minor = nb.uint64(minor_stride)
     c0 = int(ax)
     c1 = int(bx)
-    r = int(ay)
+    r = nb.uint64(int(ay))
     if c1 == c0:
-        base = c0 * major_stride
-        re = int(by)
-        grid[base + r * minor_stride] += FREE_ONE
-        grid[base + re * minor_stride] += FREE_ONE if re != r else 0
+        base = nb.uint64(c0) * major
+        re = nb.uint64(int(by))
+        grid[base + r * minor] += FREE_ONE
+        grid[base + re * minor] += FREE_ONE if re != r else 0
         return
     slope = (by - ay) / (bx - ax)
     y_fixed = np.int64((ay + (c0 + 1 - ax) * slope) * _FIXED_ONE)
     slope_fixed = np.int64(slope * _FIXED_ONE)
-    base = c0 * major_stride
-    re = int(y_fixed >> 32)
-    grid[base + r * minor_stride] += FREE_ONE
-    grid[base + re * minor_stride] += FREE_ONE if re != r else 0
+    base = nb.uint64(c0) * major
+    re = nb.uint64(y_fixed >> 32)
+    grid[base + r * minor] += FREE_ONE
+    grid[base + re * minor] += FREE_ONE if re != r else 0
     r = re
     for _ in range(c0 + 1, c1):
-        base += major_stride
+        base += major
         y_fixed += slope_fixed
-        re = int(y_fixed >> 32)
-        grid[base + r * minor_stride] += FREE_ONE
-        grid[base + re * minor_stride] += FREE_ONE if re != r else 0
+        re = nb.uint64(y_fixed >> 32)
+        grid[base + r * minor] += FREE_ONE
+        grid[base + re * minor] += FREE_ONE if re != r else 0
         r = re
-    base += major_stride
-    re = int(by)
-    grid[base + r * minor_stride] += FREE_ONE
-    grid[base + re * minor_stride] += FREE_ONE if re != r else 0
+    base += major
+    re = nb.uint64(int(by))
+    grid[base + r * minor] += FREE_ONE
+    grid[base + re * minor] += FREE_ONE if re != r else 0
 
 
 @nb.njit(cache=True, inline="always")
@@ -142,7 +148,7 @@ def trace_beam(grid, width, height, fx, fy, gx, gy, hit) -> None:
         else:
             _walk(grid, fy, fx, gy, gx, width, 1)
     if hit:
-        grid[int(gy) * width + int(gx)] += OCC_ONE - FREE_ONE
+        grid[nb.uint64(int(gy)) * nb.uint64(width) + nb.uint64(int(gx))] += OCC_ONE - FREE_ONE
 
 
 @nb.njit(cache=True)

@@ -27,7 +27,7 @@ from floorcal.calib.geometry import beam_end, laser_frame
 from floorcal.calib.grid import GridSpec
 from floorcal.calib.odometry import integrate
 from floorcal.calib.params import ParameterLayout
-from floorcal.calib.scans import median_filter, segment_ids
+from floorcal.calib.scans import median_filter, scan_period, segment_ids
 from floorcal.errors import FloorcalError
 from floorcal.log.session import LaserScans, Session
 
@@ -55,17 +55,30 @@ class ParameterSpace(ParameterLayout):
 
     lower: np.ndarray
     upper: np.ndarray
+    nominal: np.ndarray | None = None  # the config's nominal parameters (None: the midpoint)
 
     @property
     def midpoint(self) -> np.ndarray:
         return 0.5 * (self.lower + self.upper)
+
+    @property
+    def nominal_point(self) -> np.ndarray:
+        """The nominal parameters a result is compared with."""
+        return self.midpoint if self.nominal is None else self.nominal
+
+    @property
+    def width(self) -> np.ndarray:
+        return self.upper - self.lower
 
     def from_unit(self, u: np.ndarray) -> np.ndarray:
         """Parameters of the point ``u`` (..., D) of the unit cube spanned by the bounds."""
         return self.lower + u * (self.upper - self.lower)
 
     def to_unit(self, x: np.ndarray) -> np.ndarray:
-        return (x - self.lower) / (self.upper - self.lower)
+        """The point of the unit cube for ``x``; a fixed parameter (min = max) is at 0.5."""
+        width = self.upper - self.lower
+        fixed = width == 0
+        return np.where(fixed, 0.5, (x - self.lower) / np.where(fixed, 1.0, width))
 
     def at_bound(
         self, x: np.ndarray, fraction: float = AT_BOUND_FRACTION
@@ -77,6 +90,8 @@ class ParameterSpace(ParameterLayout):
         for name, value, lo, hi, m in zip(
             self.names, x, self.lower, self.upper, margin, strict=True
         ):
+            if lo == hi:  # fixed by the config: not a result at a bound
+                continue
             if value - lo <= m:
                 found.append((name, float(value), "lower", float(lo)))
             elif hi - value <= m:
@@ -101,6 +116,26 @@ class ScanSet:
 
     def __len__(self) -> int:
         return len(self.laser)
+
+    def take(self, keep: np.ndarray) -> ScanSet:
+        """The scans where the boolean mask ``keep`` (S,) is true, in the same order."""
+        keep = np.asarray(keep, dtype=bool)
+        lengths = np.diff(self.offsets)[keep]
+        beams = np.repeat(keep, np.diff(self.offsets))
+        # Group ids stay dense (the objectives count scans per group with bincount).
+        _, group = np.unique(self.group[keep], return_inverse=True)
+        return ScanSet(
+            laser=self.laser[keep],
+            stamp=self.stamp[keep],
+            sample=self.sample[keep],
+            frac=self.frac[keep],
+            offsets=np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64),
+            ranges=self.ranges[beams],
+            cos_a=self.cos_a[beams],
+            sin_a=self.sin_a[beams],
+            segment=self.segment[beams],
+            group=group.astype(np.int64),
+        )
 
 
 @dataclass
@@ -161,17 +196,71 @@ class Problem:
         scan_step: int | None = None,
         scan_offset: int | None = None,
         beam_step: int | None = None,
+        projection: str | None = None,
     ) -> Problem:
         """The same log and parameters with another scan selection (every ``scan_step``-th
         scan of each laser from ``scan_offset``, every ``beam_step``-th beam; the others
-        as in :attr:`settings`), with its own grid; ``self`` if the selection is the same."""
+        as in :attr:`settings`), with its own grid; ``self`` if the selection is the same.
+        ``projection`` changes only how a map is built from the same scans."""
         given = {"scan_step": scan_step, "scan_offset": scan_offset, "beam_step": beam_step}
         settings = replace(self.settings, **{k: v for k, v in given.items() if v is not None})
-        if settings == self.settings:
-            return self
+        if projection is not None:
+            settings = replace(settings, projection=projection)
+        if replace(settings, projection=self.settings.projection) == self.settings:
+            return self if settings == self.settings else replace(self, settings=settings)
         scans = _select_scans(self.laser_rows, self.wheel_stamps, settings, self.source)
         grid = _grid_for(self.space, settings, self.dphi, self.floor_of_interval, scans)
         return replace(self, settings=settings, scans=scans, grid=grid)
+
+    def refinement(self) -> Problem:
+        """The refinement stage's problem: every ``refine_scan_step``-th scan, or more
+        often for at least ``refine_scans`` scans of every laser."""
+        s = self.settings
+        return self.subset(scan_step=scan_step_for(self.laser_rows, s.refine_scan_step,
+                                                   s.refine_scans))  # fmt: skip
+
+    def time_blocks(self, blocks: int) -> list[np.ndarray]:
+        """Masks (S,) of ``blocks`` consecutive stretches of the drive with equal numbers
+        of scans, in time order."""
+        order = np.argsort(self.scans.stamp, kind="stable")
+        masks = []
+        for part in np.array_split(order, blocks):
+            mask = np.zeros(len(self.scans), dtype=bool)
+            mask[part] = True
+            masks.append(mask)
+        return masks
+
+    def turning_at_scans(self) -> np.ndarray:
+        """Heading change (rad, nominal parameters, either direction counted) up to every
+        selected scan, (S,)."""
+        p = self.space.wheel_params(self.space.midpoint)[self.floor_of_interval]
+        step = np.abs((self.dphi[:, 1] * p[:, 1] - self.dphi[:, 0] * p[:, 0]) * p[:, 2])
+        turned = np.concatenate([[0.0], np.cumsum(step)])
+        sc = self.scans
+        return turned[sc.sample] + sc.frac * (turned[sc.sample + 1] - turned[sc.sample])
+
+    def windows(self, turn: float) -> tuple[np.ndarray, np.ndarray]:
+        """Windows of the drive for a windowed objective: scan index ranges
+        ``start[w]:end[w]`` (scans are in time order), each holding ``turn`` radians of
+        turning, starting every ``turn / 2``, so every stretch of the drive lies in two
+        windows; one window of every scan when ``turn`` is 0 or the drive turns less.
+
+        Turning, not distance, sizes them: a window must turn for the wheel separation
+        to show in it, and the heading error that wheel slip adds grows with the turns.
+        """
+        n = len(self.scans)
+        at = self.turning_at_scans()
+        if turn <= 0 or at[-1] - at[0] <= turn:
+            return np.array([0], dtype=np.int64), np.array([n], dtype=np.int64)
+        starts = np.arange(at[0], at[-1] - 0.5 * turn, 0.5 * turn)
+        first = np.searchsorted(at, starts, side="left")
+        stop = np.searchsorted(at, starts + turn, side="left")
+        stop[-1] = n  # the last window runs to the end of the drive
+        return first.astype(np.int64), stop.astype(np.int64)
+
+    def leave_out(self, mask: np.ndarray) -> Problem:
+        """The same problem without the scans where ``mask`` is true (same grid)."""
+        return replace(self, scans=self.scans.take(~np.asarray(mask, dtype=bool)))
 
 
 def _warn(messages: list[str], text: str) -> None:
@@ -290,13 +379,27 @@ def build_problem(
         layout.lasers,
         layout.join(wheel_bounds[..., 0], laser_bounds[..., 0]),
         layout.join(wheel_bounds[..., 1], laser_bounds[..., 1]),
+        layout.join(
+            [config.nominal_wheels(f) for f in labels], [config.nominal_laser(j) for j in lasers]
+        ),
     )
 
     rows = tuple(_LaserRows.of(j, session.lasers[j], stamps, settings, msgs) for j in lasers)
+    settings = replace(settings, scan_step=scan_step_for(rows, settings.scan_step,
+                                                         settings.search_scans))  # fmt: skip
     scans = _select_scans(rows, stamps, settings, session.source)
     grid = _grid_for(space, settings, dphi, floor_of_interval, scans)
     return Problem(space, settings, stamps, dphi, floor_of_interval, scans, grid, msgs,
                    session.source, rows)  # fmt: skip
+
+
+def scan_step_for(rows: tuple[_LaserRows, ...], step: int, at_least: int) -> int:
+    """``step``, made smaller where needed for ``at_least`` scans of every laser (0: no
+    minimum): a short log keeps enough scans to constrain its parameters."""
+    if at_least <= 0:
+        return step
+    fewest = min(len(r.inside) for r in rows)
+    return max(1, min(step, fewest // at_least))
 
 
 def _select_scans(
@@ -335,8 +438,9 @@ def _select_scans(
     lengths = np.array([len(r[2]) for r in rows])
     offsets = np.concatenate([[0], np.cumsum(lengths)])
     laser = np.array([r[0] for r in rows], dtype=np.int64)
-    # Virtual scans: each scan of the first laser with the nearest-in-time scan of every other.
-    group = _virtual_groups(laser, stamp)
+    # Virtual scans: each scan of the first laser with the scans of the others near it in time.
+    periods = np.array([scan_period(r.scans.stamps, r.scans.scan_time) for r in lasers])
+    group = _virtual_groups(laser, stamp, periods)
     return ScanSet(
         laser=laser,
         stamp=stamp,
@@ -351,14 +455,23 @@ def _select_scans(
     )
 
 
-def _virtual_groups(laser: np.ndarray, stamp: np.ndarray) -> np.ndarray:
-    """Group id per scan: scans of laser 0 lead; others join the nearest leader in time."""
+def _virtual_groups(laser: np.ndarray, stamp: np.ndarray, period: np.ndarray) -> np.ndarray:
+    """Group id per scan (the scans of one virtual scan): each scan of laser 0 leads a group;
+    a scan of another laser joins the leader nearest in time if it is at most half its
+    laser's scan ``period`` away, else it is a virtual scan of its own (numbered after the
+    leaders'). Wider pairs would mix scans of different moments of the drive."""
     leaders = np.flatnonzero(laser == 0)
     group = np.empty(len(laser), dtype=np.int64)
     group[leaders] = np.arange(len(leaders))
     lead_t = stamp[leaders]
+    alone = len(leaders)
     for s in np.flatnonzero(laser != 0):
-        group[s] = int(np.argmin(np.abs(lead_t - stamp[s])))
+        nearest = int(np.argmin(np.abs(lead_t - stamp[s]))) if len(leaders) else -1
+        if nearest >= 0 and abs(lead_t[nearest] - stamp[s]) <= 0.5 * period[laser[s]]:
+            group[s] = nearest
+        else:
+            group[s] = alone
+            alone += 1
     return group
 
 

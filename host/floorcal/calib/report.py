@@ -2,14 +2,17 @@
 
 :func:`write_calibration` writes, into one directory:
 
-- ``calibration.json``: the parameters (:mod:`floorcal.calib.params`), map_information,
-  evaluations, elapsed_s and history, plus spread, settings, warnings,
-  grid, restarts and (with a truth) the error against it;
+- ``calibration.json``: the parameters (:mod:`floorcal.calib.params`), map_information
+  (of one defined map, whatever the preset), the optimised objective's name and value,
+  the nominal parameters with both figures, evaluations (every stage), elapsed_s and
+  history, plus spread, settings, warnings, at_bound, undetermined and the numbers
+  behind it (determination), grid, restarts and (with a truth) the error against it;
 - ``calibration.yaml``: ROS-friendly static transforms base_link -> laser and
   the wheel parameters per floor;
 - ``map.pgm`` + ``map.yaml``: the map in ROS map_server format;
 - ``map.png``: the map with the trajectory coloured by floor (the paper's Fig. 10);
-- ``mi.png``: best and mean I(m) per generation (the paper's Figs. 8-9);
+- ``mi.png``: the optimised objective per stage, and I(m) of the best so far (the
+  paper's Figs. 8-9);
 - ``lasers.launch.py``, ``lasers.urdf.xacro`` and ``diff_drive_<floor>.yaml``: the
   same parameters for ROS 2 (:mod:`floorcal.calib.ros_files`).
 
@@ -38,7 +41,7 @@ if TYPE_CHECKING:  # matplotlib loads only when a figure is drawn (0.25 s at sta
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure, SubFigure
 from floorcal.calib.config import LASER_KEYS
-from floorcal.calib.engine import CalibrationResult
+from floorcal.calib.engine import FLAT_DROP, MIN_BLOCKS, CalibrationResult
 from floorcal.calib.grid import GridSpec, probability, unpack
 from floorcal.calib.params import FLOOR_KEYS, Calibration
 from floorcal.calib.ros_files import number_text, ros2_files, ros_yaml_text
@@ -121,6 +124,18 @@ def parameter_errors(result: CalibrationResult, truth: Calibration) -> dict[str,
     return out
 
 
+def report_map_description(result: CalibrationResult) -> dict[str, Any]:
+    """What the map of ``map_information`` (and of the pictures) is built from."""
+    settings = result.problem.settings
+    return {
+        "projection": settings.projection,
+        "scan_step": settings.scan_step,
+        "beam_step": settings.beam_step,
+        "scans": len(result.problem.scans),
+        "resolution": result.problem.grid.resolution,
+    }
+
+
 def calibration_json(
     result: CalibrationResult, truth: Calibration | None = None
 ) -> dict[str, Any]:
@@ -140,6 +155,15 @@ def calibration_json(
         "settings": dataclasses.asdict(result.settings),
         "warnings": list(result.warnings),
         "at_bound": list(result.at_bound),
+        "undetermined": result.undetermined,
+        "determination": {name: dataclasses.asdict(d) for name, d in result.determination.items()},
+        "objective_value": result.objective_value,
+        "map": report_map_description(result),
+        "nominal": {
+            "map_information": result.nominal_map_information,
+            "objective_value": result.nominal_objective_value,
+            **result.nominal.to_dict(),
+        },
         "grid": {
             "resolution": grid.resolution,
             "origin": [grid.x0, grid.y0],
@@ -441,7 +465,8 @@ def _information_panel(panel: SubFigure, stages: list[Stage], result: Calibratio
     more = f", best of {restarts} restarts" if restarts > 1 else ""
     ax.set_title(f"I(m) of the best parameters so far{why}{more}: final {final}",
                  fontsize="medium")  # fmt: skip
-    entries = [h for _, run in stages for h in run]
+    # The I(m) of the best is computed at some entries only (each is a map of the reported scans).
+    entries = [h for _, run in stages for h in run if h.get("map_information") is not None]
     ax.plot(_evaluations(entries), _series(entries, "map_information"), "-o", ms=2.5,
             color="tab:blue")  # fmt: skip
     # Boundaries halfway between a stage's last entry and the next one's first; the stages'
@@ -560,6 +585,16 @@ def _spread_text(spread: float, value: float, key: str) -> str:
     return f"{100.0 * spread / abs(value):.3f} %" if value else "-"
 
 
+def _determined_text(result: CalibrationResult, name: str) -> str:
+    """'not determined (...)' for a parameter the log does not determine, else ''."""
+    d = result.determination.get(name)
+    if d is None or d.determined:
+        return ""
+    why = ("at a bound" if d.at_bound else "flat" if d.objective_drop < FLAT_DROP
+           else "few stretches" if d.blocks < MIN_BLOCKS else "spread")  # fmt: skip
+    return f"not determined ({why})"
+
+
 def parameter_table(result: CalibrationResult, truth: Calibration | None = None) -> Table:
     """Every parameter (the paper's symbols) with its value and unit, spread (±), and with
     ``truth`` the true value and the error (mm for x/y, deg for yaw, % for Rl, Rr, l and B).
@@ -577,10 +612,12 @@ def parameter_table(result: CalibrationResult, truth: Calibration | None = None)
     for group, keys in (("floors", FLOOR_KEYS), ("lasers", LASER_KEYS)):
         for name, entry in params[group].items():
             for key in keys:
+                optimised = f"{name}.{'inv_separation' if key == 'separation' else key}"
                 row = [
                     f"{name}.{SYMBOLS[key]}",
                     f"{_number(entry[key])} {UNITS[key]}",
-                    _spread_text(spread[group][name][key], entry[key], key),
+                    _determined_text(result, optimised)
+                    or _spread_text(spread[group][name][key], entry[key], key),
                 ]
                 if truth is not None:
                     true = true_values[group].get(name, {}).get(key)

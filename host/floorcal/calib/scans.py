@@ -1,6 +1,6 @@
 """Laser scan pre-processing: validity, median filter, segmentation (docs/method.md: scans).
 
-All functions take the (M, B) range array of one laser and return arrays of the
+The filters take the (M, B) range array of one laser and return arrays of the
 same shape. A beam is valid when its range is finite and inside
 [range_min, range_max]; invalid beams never become valid here.
 """
@@ -47,3 +47,12 @@ def segment_ids(ranges: np.ndarray, jump: float) -> np.ndarray:
     starts = np.concatenate([valid[:, :1], valid[:, 1:] & ~joined], axis=1)
     ids = np.cumsum(starts, axis=1) - 1
     return np.where(valid, ids, -1)
+
+
+def scan_period(stamps: np.ndarray, nominal: float) -> float:
+    """A laser's median time between scans (s) from its stamps; ``nominal`` with one scan.
+
+    The median, not the mean: dropped or repeated scans do not move it.
+    """
+    steps = np.diff(np.sort(stamps))
+    return float(np.median(steps)) if len(steps) else nominal

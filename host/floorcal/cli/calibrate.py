@@ -51,7 +51,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         description=(
             "Calibrate wheel radii and wheel separation per floor region and the pose of "
             "every laser, by maximising the quality of the map the scans build. Writes "
-            "calibration.json, calibration.yaml, map.pgm/map.yaml, map.png and mi.png."
+            "calibration.json, calibration.yaml, map.pgm/map.yaml, map.png, mi.png and, "
+            "for ROS 2, lasers.launch.py, lasers.urdf.xacro and diff_drive_FLOOR.yaml."
         ),
     )
     p.add_argument("log", metavar="LOG.mcap", help="session log")
@@ -80,7 +81,9 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
 
 def check_out_dir(out: Path, force: bool, also: tuple[str, ...] = ()) -> None:
     """Refuse to overwrite earlier results unless asked: they may be the user's only copy."""
-    check_output_dir(out, (*also, *RESULT_FILES), force, ConfigError)
+    from floorcal.calib.ros_files import LAUNCH_FILE, URDF_FILE
+
+    check_output_dir(out, (*also, *RESULT_FILES, LAUNCH_FILE, URDF_FILE), force, ConfigError)
 
 
 def load_settings(
@@ -123,10 +126,28 @@ def show_result(
     from floorcal.calib.report import parameter_table
 
     console.print(parameter_table(result, truth))
-    console.print(
-        f"I(m) = {result.map_information:.4f} bits/cell, {result.evaluations} evaluations, "
-        f"{result.elapsed_s:.1f} s"
-    )
+    for line in result_lines(result):
+        console.print(line, markup=False, highlight=False)
+
+
+def result_lines(result: CalibrationResult) -> list[str]:
+    """The figures of the result next to the nominal parameters', each named."""
+    from floorcal.calib.report import report_map_description
+
+    m = report_map_description(result)
+    lines = [
+        f"I(m) of the map of every {m['scan_step']}th scan ({m['scans']} scans, each beam from "
+        f"its laser): nominal {result.nominal_map_information:.4f}, calibrated "
+        f"{result.map_information:.4f} bits/cell"
+    ]
+    if result.history:  # an optimisation, not fixed parameters
+        lines.append(f"{result.settings.objective} (the optimised objective): nominal "
+                     f"{result.nominal_objective_value:.6g}, calibrated "
+                     f"{result.objective_value:.6g}")  # fmt: skip
+    if result.undetermined:
+        lines.append(f"not determined by this log: {', '.join(result.undetermined)}")
+    lines.append(f"{result.evaluations} evaluations over all stages, {result.elapsed_s:.1f} s")
+    return lines
 
 
 def write_results(

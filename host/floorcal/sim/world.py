@@ -238,7 +238,7 @@ def load_world(path: str | Path) -> World:
 
 
 def builtin_world_hint(name: str) -> str:
-    """``(did you mean 'paper_room'? built-in worlds: paper_room, six_floors)``."""
+    """``(did you mean 'paper_room'? built-in worlds: l_office, paper_room, six_floors)``."""
     names = builtin_world_names()
     guess = nearest(Path(name).stem, names)
     listing = f"built-in worlds: {', '.join(names)}"

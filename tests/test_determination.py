@@ -1,0 +1,259 @@
+"""What the log determines: windows, the block jackknife, undetermined parameters, the
+nominal parameters, scan minimums and parameters fixed by the config."""
+
+from __future__ import annotations
+
+import json
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from floorcal.calib.config import ConfigError, load_robot_config, parse_robot_config, settings_for
+from floorcal.calib.crispness import CrispnessObjective
+from floorcal.calib.engine import (
+    FLAT_DROP,
+    UNDETERMINED_FRACTION,
+    Calibrator,
+    Determination,
+    StageResult,
+)
+from floorcal.calib.problem import CalibrationWarning, build_problem, scan_step_for
+from floorcal.calib.report import calibration_json
+from floorcal.log.session import Session, WheelData
+from floorcal.sim import SimConfig, simulate
+
+QUICK = {"generations": 4, "swarm_size": 10, "refine_evaluations": 60, "spread_evaluations": 30}
+
+
+@pytest.fixture(scope="module")
+def drive() -> Session:
+    config = SimConfig.default()
+    config.duration = 90.0
+    return simulate(config, seed=5)
+
+
+def _robot_data() -> dict:
+    robot = load_robot_config(None)
+    return {
+        "odometry": {k: list(v) for k, v in robot.odometry.items()},
+        "lasers": {n: {k: list(b) for k, b in p.items()} for n, p in robot.lasers.items()},
+    }
+
+
+def _fit(session: Session, data: dict | None = None, **overrides: object):
+    config = parse_robot_config(data, "test robot") if data else load_robot_config(None)
+    settings = settings_for("default", config, {**QUICK, **overrides})
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", CalibrationWarning)
+        result = Calibrator(config, settings).fit(session)
+    return result, [str(w.message) for w in caught]
+
+
+def test_windows_hold_the_turning_asked_for_and_cover_the_drive_twice(drive: Session) -> None:
+    config = load_robot_config(None)
+    problem = build_problem(drive, config, settings_for("default", config, {"scan_step": 5}))
+    n = len(problem.scans)
+    assert np.all(np.diff(problem.scans.stamp) >= 0)  # windows are ranges of time order
+    start, end = problem.windows(0.0)
+    assert start.tolist() == [0] and end.tolist() == [n]
+    turned = problem.turning_at_scans()
+    start, end = problem.windows(4.0)
+    assert len(start) > 3 and start[0] == 0 and end[-1] == n
+    inside = np.zeros(n, dtype=int)
+    for a, b in zip(start, end, strict=True):
+        inside[a:b] += 1
+        if b < n:  # each window but the last turns about 4 rad (one scan's turn of slack)
+            assert 3.5 < turned[b - 1] - turned[a] <= 4.0
+    assert inside.min() >= 1 and np.mean(inside == 2) > 0.7  # halves overlap
+    # A window wider than the whole drive's turning is the whole drive.
+    start, end = problem.windows(10 * float(turned[-1]))
+    assert start.tolist() == [0] and end.tolist() == [n]
+
+
+def test_windowed_crispness_sums_the_windows_own_crispness(drive: Session) -> None:
+    """Two windows that split the scans exactly: the windowed value is the point-weighted
+    mean of the two halves' own crispness."""
+    config = load_robot_config(None)
+    settings = settings_for("default", config, {"scan_step": 20, "window_turn": 0.0})
+    problem = build_problem(drive, config, settings)
+    x = problem.space.midpoint
+    half = len(problem.scans) // 2
+    first = problem.scans.stamp < problem.scans.stamp[half]
+    parts = [problem.leave_out(~first), problem.leave_out(first)]
+    points = [p.scans.ranges.size for p in parts]
+    values = [CrispnessObjective(p)(x)[0] for p in parts]
+    whole = CrispnessObjective(problem)
+    whole._window_start = np.array([0, half], dtype=np.int64)
+    whole._window_end = np.array([half, len(problem.scans)], dtype=np.int64)
+    # Points off the splat grid are not counted: all of these land on it.
+    expected = (values[0] * points[0] + values[1] * points[1]) / sum(points)
+    assert whole(x)[0] == pytest.approx(expected, rel=1e-5)
+
+
+def test_leaving_out_a_block_keeps_the_other_scans(drive: Session) -> None:
+    config = load_robot_config(None)
+    problem = build_problem(drive, config, settings_for("default", config, {"scan_step": 10}))
+    blocks = problem.time_blocks(4)
+    assert sum(int(b.sum()) for b in blocks) == len(problem.scans)
+    assert all(abs(int(b.sum()) - len(problem.scans) / 4) <= 1 for b in blocks)
+    rest = problem.leave_out(blocks[1])
+    sc = rest.scans
+    assert len(sc) == len(problem.scans) - int(blocks[1].sum())
+    assert np.array_equal(sc.stamp, problem.scans.stamp[~blocks[1]])
+    assert sc.offsets[-1] == sc.ranges.size
+    kept = np.flatnonzero(~blocks[1])
+    k = kept[3]
+    beams = slice(problem.scans.offsets[k], problem.scans.offsets[k + 1])
+    assert np.array_equal(sc.ranges[sc.offsets[3] : sc.offsets[4]], problem.scans.ranges[beams])
+    assert sc.group.min() == 0 and np.all(np.diff(np.unique(sc.group)) == 1)
+
+
+def test_block_jackknife_is_the_delete_a_group_formula(drive: Session) -> None:
+    """With the refinements replaced by known leave-one-out estimates t_k, the spread is
+    sqrt((K - 1) / K * sum (t_k - mean)^2)."""
+    config = load_robot_config(None)
+    settings = settings_for("default", config, {**QUICK, "spread_blocks": 5})
+    calibrator = Calibrator(config, settings)
+    problem = calibrator.prepare(drive).refinement()
+    t = np.random.default_rng(3).uniform(0.4, 0.6, (5, problem.space.size))
+    seen: list[int] = []
+
+    def known(space, objective, u0, evaluations, seed, stage, restart, tally, sigma=None):
+        k = len(seen)
+        seen.append(len(objective.problem.scans))
+        return StageResult(t[k], 0.0, evaluations, [])
+
+    calibrator._refine = known  # type: ignore[method-assign]
+    from floorcal.calib.engine import _Tally
+
+    spread = calibrator._block_spread(problem, np.full(problem.space.size, 0.5),
+                                      _Tally(None, settings, 0, 0.0))  # fmt: skip
+    x = problem.space.from_unit(t)
+    expected = np.sqrt(4 / 5 * ((x - x.mean(axis=0)) ** 2).sum(axis=0))
+    assert np.allclose(spread, expected)
+    assert len(seen) == 5 and all(n < len(problem.scans) for n in seen)
+
+
+def test_determination_rules() -> None:
+    assert Determination(0.05, 0.01, False).determined
+    spread = Determination(2 * UNDETERMINED_FRACTION, 0.01, False)
+    assert not spread.determined and "spread" in spread.reasons()[0]
+    flat = Determination(0.01, FLAT_DROP / 10, False)
+    assert not flat.determined and "falls by only" in flat.reasons()[0]
+    bound = Determination(0.01, 0.01, True)
+    assert not bound.determined and bound.reasons() == []  # the bound has its own warning
+
+
+def test_wheels_of_a_drive_that_never_moves_are_not_determined(drive: Session) -> None:
+    """Encoders stuck at zero: the wheel parameters change nothing (the objective is flat
+    along them)."""
+    stuck = WheelData(drive.wheels.stamps, np.zeros_like(drive.wheels.position))
+    parked = Session(wheels=stuck, lasers=drive.lasers, floor_class=None, info={})
+    result, said = _fit(parked)
+    wheels = [n for n in result.problem.space.names if n.startswith("default.")]
+    assert set(wheels) <= set(result.undetermined)
+    assert any(m.startswith("default.left_radius is not determined") and "falls by only" in m
+               for m in said)  # fmt: skip
+    data = calibration_json(result)
+    assert data["undetermined"] == result.undetermined
+    assert data["determination"]["default.left_radius"]["objective_drop"] == 0.0
+
+
+def test_a_parameter_at_its_bound_is_listed_as_undetermined(drive: Session) -> None:
+    data = _robot_data()
+    data["lasers"]["laser1"]["x"] = [0.03, 0.05]  # the truth, 0.0705 m, lies above
+    result, _ = _fit(drive, data, generations=10, swarm_size=16, refine_evaluations=600)
+    assert "laser1.x" in result.at_bound and "laser1.x" in result.undetermined
+    from rich.console import Console
+
+    from floorcal.calib.report import parameter_table
+
+    console = Console(record=True, width=200)
+    console.print(parameter_table(result))
+    row = next(line for line in console.export_text().splitlines() if "laser1.x" in line)
+    assert "not determined (at a bound)" in row
+
+
+def test_a_parameter_fixed_by_the_config_is_neither_at_bound_nor_undetermined(
+    drive: Session,
+) -> None:
+    """min = max fixes a parameter: the calibration runs (the jackknife and the unit cube
+    used to divide by the zero width) and leaves it where it is."""
+    data = _robot_data()
+    data["lasers"]["laser2"]["yaw"] = [2.2913, 2.2913]
+    result, _ = _fit(drive, data)
+    k = result.problem.space.names.index("laser2.yaw")
+    assert result.x[k] == 2.2913 and result.spread[k] == 0.0
+    assert "laser2.yaw" not in result.at_bound + result.undetermined
+    assert np.all(np.isfinite(result.spread))
+
+
+def test_nominal_parameters_from_the_config(drive: Session, tmp_path: Path) -> None:
+    data = _robot_data()
+    data["nominal"] = {"odometry": {"left_radius": 0.0955},
+                       "lasers": {"laser1": {"x": 0.07, "y": -0.14}}}  # fmt: skip
+    config = parse_robot_config(data, "test robot")
+    assert config.nominal_wheels("carpet1")[0] == 0.0955
+    middle = sum(config.odometry["right_radius"]) / 2
+    assert config.nominal_wheels("carpet1")[1] == pytest.approx(middle)
+    assert config.nominal_laser("laser1")[:2] == (0.07, -0.14)
+    result, _ = _fit(drive, data)
+    out = calibration_json(result)
+    assert out["nominal"]["floors"]["carpet1"]["left_radius"] == 0.0955
+    assert out["nominal"]["lasers"]["laser1"]["x"] == 0.07
+    # The result beats its nominal parameters on the objective it optimised (the I(m) of
+    # these nominal values, close to the truth, can be higher than a quick calibration's).
+    assert out["objective_value"] > out["nominal"]["objective_value"]
+    assert 0 < out["nominal"]["map_information"] < 2
+    assert out["map"] == {"projection": "rays", "scan_step": 5, "beam_step": 1,
+                          "scans": len(result.problem.scans), "resolution": 0.025}  # fmt: skip
+    # Every stage counts: the swarm, the refinement and the jackknife's 8 refinements (each
+    # CMA-ES stops at whole populations within its budget).
+    swarm = QUICK["generations"] * QUICK["swarm_size"]
+    assert swarm + QUICK["refine_evaluations"] < out["evaluations"] <= swarm + QUICK[
+        "refine_evaluations"] + 8 * QUICK["spread_evaluations"] + 2 + 2 * result.problem.space.size
+    json.dumps(out, allow_nan=False)
+
+
+@pytest.mark.parametrize(
+    ("nominal", "fragment"),
+    [
+        ({"odometry": {"left_raduis": 0.09}}, "did you mean 'left_radius'"),
+        ({"lasers": {"laser1": {"x": "near"}}}, "nominal.lasers.laser1.x must be a number"),
+        ({"wheels": {}}, "unknown key 'nominal.wheels'"),
+    ],
+)
+def test_bad_nominal_sections(nominal: dict, fragment: str) -> None:
+    data = _robot_data()
+    data["nominal"] = nominal
+    with pytest.raises(ConfigError, match=fragment.replace("(", r"\(").replace(")", r"\)")):
+        parse_robot_config(data, "test robot")
+
+
+def test_short_logs_keep_enough_scans() -> None:
+    class Rows:
+        def __init__(self, n: int) -> None:
+            self.inside = np.arange(n)
+
+    rows = (Rows(756), Rows(900))
+    assert scan_step_for(rows, 40, 0) == 40  # type: ignore[arg-type]
+    assert scan_step_for(rows, 40, 80) == 9  # type: ignore[arg-type]
+    assert scan_step_for(rows, 5, 700) == 1  # type: ignore[arg-type]
+    assert scan_step_for(rows, 5, 100) == 5  # type: ignore[arg-type]
+
+
+def test_a_floor_seen_in_few_stretches_of_the_drive_is_not_determined(drive: Session) -> None:
+    """The 90 s drive crosses carpet1 briefly: the jackknife cannot measure how well its
+    parameters are known, so they are reported as not determined, with the count."""
+    result, said = _fit(drive)
+    d = result.determination["carpet1.left_radius"]
+    assert d.blocks < 3 and not d.determined
+    assert {"carpet1.left_radius", "carpet1.right_radius", "carpet1.inv_separation"} <= set(
+        result.undetermined
+    )
+    assert result.determination["blue_rubber.left_radius"].blocks >= 3
+    assert result.determination["laser1.x"].blocks >= 3
+    assert any(m.startswith("carpet1.left_radius is not determined")
+               and f"seen in only {d.blocks} of the stretches" in m for m in said)  # fmt: skip
