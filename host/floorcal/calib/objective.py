@@ -13,8 +13,9 @@ Two projections (docs/method.md, "Laser projection and the virtual scan"):
   beams start at the robot origin.
 - ``rays``: every beam is traced from its own laser's origin.
 
-Evaluations are compiled (numba) and split over threads by scan, each thread
-with its own grid; the grids are summed for I(m).
+Evaluations are compiled (numba) and split over threads by scan (rays) or
+group (virtual), handed out one at a time, each thread with its own grid; the
+grids are summed for I(m) over the box of cells the beams touched.
 """
 
 from __future__ import annotations
@@ -31,11 +32,15 @@ from floorcal.calib.geometry import ScanGeometry, beam_end, laser_frame, scan_po
 from floorcal.calib.grid import INFORMATION_TABLE, packed_information, trace_beam
 from floorcal.calib.problem import Problem
 
-# Idle OpenMP threads spin for milliseconds by default (GOMP's OMP_WAIT_POLICY), taking a
-# core from the optimiser's own thread between evaluations, one parallel region each: on
-# the 2-core machine, busy with other work, an evaluation took 12 ms instead of 7. Read
-# when numba starts its threads, after this import; a user's own setting is kept.
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+# After each parallel region, idle OpenMP threads (GNU libgomp: numba's threading layer
+# on Linux) spin 300,000 rounds by default before they sleep. Between the evaluations,
+# one region each, that takes a core from the optimiser's own thread: on the 2-core
+# machine busy with other work an evaluation took 12 ms instead of 7.5. 10,000 rounds
+# still span the optimiser's step between two evaluations when the machine is idle
+# (2.66 ms per evaluation instead of 2.60; sleeping at once, OMP_WAIT_POLICY=passive:
+# 2.75). Read when numba starts its threads, after this import; a user's settings win.
+if "OMP_WAIT_POLICY" not in os.environ:
+    os.environ.setdefault("GOMP_SPINCOUNT", "10000")
 
 
 @nb.njit(cache=True)
