@@ -164,7 +164,7 @@ out the one stretch that holds it says nothing about how well the others would."
 
 FLAT_STEP = 0.1  # fraction of a parameter's search range probed either side of the result
 FLAT_DROP = 1e-3  # relative fall of the objective over FLAT_STEP below which it is flat
-HISTORY_MAPS = 16  # history entries (evenly spaced, and the last) whose I(m) is computed
+HISTORY_MAPS = 8  # history entries (evenly spaced, and the last) whose I(m) is computed
 
 
 def report_problem(problem: Problem) -> Problem:

@@ -7,8 +7,32 @@ same shape. A beam is valid when its range is finite and inside
 
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
-from numpy.lib.stride_tricks import sliding_window_view
+
+
+@nb.njit(cache=True)
+def _median_rows(values: np.ndarray, valid: np.ndarray, half: int, out: np.ndarray) -> None:
+    """The median of every valid beam over the valid beams within ``half`` of it."""
+    rows, beams = values.shape
+    window = np.empty(2 * half + 1)
+    for m in range(rows):
+        for b in range(beams):
+            if not valid[m, b]:
+                out[m, b] = np.nan
+                continue
+            n = 0
+            for k in range(max(0, b - half), min(beams, b + half + 1)):
+                if valid[m, k]:
+                    v = values[m, k]
+                    i = n  # insertion sort: the window holds a few beams
+                    while i > 0 and window[i - 1] > v:
+                        window[i] = window[i - 1]
+                        i -= 1
+                    window[i] = v
+                    n += 1
+            mid = n // 2
+            out[m, b] = window[mid] if n % 2 else (window[mid - 1] + window[mid]) / 2.0
 
 
 def median_filter(ranges: np.ndarray, valid: np.ndarray, window: int) -> np.ndarray:
@@ -16,20 +40,14 @@ def median_filter(ranges: np.ndarray, valid: np.ndarray, window: int) -> np.ndar
 
     Invalid neighbours are left out of the median (so a dropout next to a wall
     does not drag the wall in); the scan's ends use the neighbours they have.
+    With an even number of valid neighbours it is the mean of the middle two.
     """
-    if window <= 1:
-        return np.where(valid, ranges, np.nan).astype(np.float64)
-    half = window // 2
     values = np.where(valid, ranges, np.nan).astype(np.float64)
-    padded = np.pad(values, ((0, 0), (half, half)), constant_values=np.nan)
-    windows = sliding_window_view(padded, window, axis=1)
-    with np.errstate(all="ignore"):
-        import warnings
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            med = np.nanmedian(windows, axis=2)
-    return np.where(valid, med, np.nan)
+    if window <= 1:
+        return values
+    out = np.empty_like(values)
+    _median_rows(values, np.ascontiguousarray(valid, dtype=np.bool_), window // 2, out)
+    return out
 
 
 def segment_ids(ranges: np.ndarray, jump: float) -> np.ndarray:
