@@ -96,6 +96,11 @@ class CalibrationSettings:
     seed: int = 0
     threads: int = 0  # 0: all cores
 
+    @property
+    def jackknife(self) -> bool:
+        """Whether the spread is the block jackknife: one refined swarm, with a budget."""
+        return self.refine_evaluations > 0 and self.spread_evaluations > 0 and self.restarts == 1
+
     def check(self, where: str) -> None:
         def bad(key: str, why: str) -> ConfigError:
             return ConfigError(f"Could not use config {where}: calibration.{key} {why}")

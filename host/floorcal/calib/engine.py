@@ -277,8 +277,7 @@ class Calibrator:
         s = self.settings
         swarm = s.restarts * s.generations * s.swarm_size
         refine = s.restarts * s.refine_evaluations
-        jackknife = s.refine_evaluations and s.spread_evaluations and s.restarts == 1
-        spread = s.spread_blocks * s.spread_evaluations if jackknife else 0
+        spread = s.spread_blocks * s.spread_evaluations if s.jackknife else 0
         checks = 2 + 2 * size  # the result and the nominal point, then two probes each
         return swarm + refine + spread + checks
 
@@ -347,7 +346,7 @@ class Calibrator:
         it (all of them when the spread is not a jackknife)."""
         s = self.settings
         floors = len(problem.space.floors)
-        if not (s.refine_evaluations and s.spread_evaluations and s.restarts == 1):
+        if not s.jackknife:
             return np.full(floors, MIN_BLOCKS)
         sample = np.clip(problem.scans.sample, 0, len(problem.floor_of_interval) - 1)
         floor_of_scan = problem.floor_of_interval[sample]
@@ -476,7 +475,7 @@ class Calibrator:
         space = problem.space
         if s.restarts > 1:
             return np.array([space.from_unit(run.result.u) for run in runs]).std(axis=0, ddof=1)
-        if s.refine_evaluations and s.spread_evaluations:
+        if s.jackknife:
             return self._block_spread(problem, space.to_unit(x), tally)
         # One swarm, no refinement: the spread of its personal bests (how flat the peak is).
         return space.from_unit(runs[0].personal_bests).std(axis=0, ddof=1)
@@ -572,5 +571,4 @@ def evaluate_params(
         scan_poses=objective.scan_poses(x),
         settings=settings,
         warnings=list(problem.warnings),
-        nominal_map_information=math.nan,
     )

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from floorcal.calib.odometry import body_increments
+
 WINDOW_S = 1.0  # s of motion per classified window
 MIN_SECONDS = 3.0  # of each kind per floor
 MOVING_V = 0.01  # m/s: slower is "not translating"
@@ -40,11 +42,7 @@ def summarise_motion(
     wheel_params: np.ndarray,
 ) -> list[MotionSummary]:
     """Seconds of straight, spin and arc motion on each floor (nominal parameters)."""
-    p = wheel_params[floor_of_interval]
-    left = dphi[:, 0] * p[:, 0]
-    right = dphi[:, 1] * p[:, 1]
-    dl = 0.5 * (left + right)
-    dth = (right - left) * p[:, 2]
+    dl, dth = body_increments(dphi, floor_of_interval, wheel_params)
     t = stamps[:-1] - stamps[0]
     window = np.floor(t / WINDOW_S).astype(np.int64)
     out = []

@@ -92,6 +92,16 @@ def integrate(
     return out
 
 
+def body_increments(
+    dphi: np.ndarray, floor_of_interval: np.ndarray, wheel_params: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Travel dL (m) and heading change dth (rad) of every interval (eqs 3-4), (N,) each."""
+    p = np.asarray(wheel_params, dtype=np.float64).reshape(-1, 3)[floor_of_interval]
+    left = dphi[:, 0] * p[:, 0]
+    right = dphi[:, 1] * p[:, 1]
+    return 0.5 * (right + left), (right - left) * p[:, 2]
+
+
 def integrate_reference(
     dphi: np.ndarray, floor_of_interval: np.ndarray, wheel_params: np.ndarray
 ) -> np.ndarray:

@@ -25,7 +25,7 @@ from floorcal.calib.config import (
 )
 from floorcal.calib.geometry import beam_end, laser_frame
 from floorcal.calib.grid import GridSpec
-from floorcal.calib.odometry import integrate
+from floorcal.calib.odometry import body_increments, integrate
 from floorcal.calib.params import ParameterLayout
 from floorcal.calib.scans import median_filter, scan_period, segment_ids
 from floorcal.errors import FloorcalError
@@ -233,9 +233,9 @@ class Problem:
     def turning_at_scans(self) -> np.ndarray:
         """Heading change (rad, nominal parameters, either direction counted) up to every
         selected scan, (S,)."""
-        p = self.space.wheel_params(self.space.midpoint)[self.floor_of_interval]
-        step = np.abs((self.dphi[:, 1] * p[:, 1] - self.dphi[:, 0] * p[:, 0]) * p[:, 2])
-        turned = np.concatenate([[0.0], np.cumsum(step)])
+        nominal = self.space.wheel_params(self.space.midpoint)
+        _, dth = body_increments(self.dphi, self.floor_of_interval, nominal)
+        turned = np.concatenate([[0.0], np.cumsum(np.abs(dth))])
         sc = self.scans
         return turned[sc.sample] + sc.frac * (turned[sc.sample + 1] - turned[sc.sample])
 
