@@ -343,7 +343,7 @@ def test_table_without_some_truth(calibrated):
 def test_floor_paths_split_at_floor_changes():
     traj = np.arange(14, dtype=float).reshape(7, 2)  # 7 samples, 6 intervals
     floor_of = np.array([0, 0, 1, 1, 0, 0])
-    paths = report._floor_paths(traj, floor_of, 3)
+    paths = report.floor_paths(traj, floor_of, 3)
     first = paths[0][~np.isnan(paths[0][:, 0])]
     assert np.array_equal(first, traj[[0, 1, 2, 4, 5, 6]])  # two runs: samples 0-2 and 4-6
     assert np.isnan(paths[0][3]).all()  # a break between the runs
@@ -387,7 +387,7 @@ def test_map_figure_axes_title_and_legend(calibrated):
     assert not any(t.startswith("_") for t in texts)
     # The floor colours are the trajectory's and stay under the pose marks, which are small.
     by_label = {line.get_label(): line for line in ax.get_lines()}
-    colours = report._floor_colours(len(floors))
+    colours = report.floor_colours(len(floors))
     for label, colour in zip(floors, colours, strict=True):
         assert by_label[label].get_color() == colour
     poses = by_label[texts[len(floors)]]
@@ -405,7 +405,7 @@ def test_map_figure_stays_clean_with_thousands_of_scans(calibrated):
     assert poses.get_label().startswith("scan poses (5000; a mark per ")
     assert len(poses.get_xydata()) < 300  # a trajectory-coloured line, not a band of marks
     assert "Map of 5000 scans" in ax.get_title()
-    assert report._png(fig).startswith(PNG_MAGIC)
+    assert report.png_bytes(fig).startswith(PNG_MAGIC)
 
 
 def test_spaced_poses_one_mark_per_spacing_of_path():
@@ -489,7 +489,7 @@ def test_information_figure_any_stages_and_crispness(calibrated):
     texts = _legend_texts(fig)
     assert texts == ["best so far", "mean of each generation"]
     assert not any(t.startswith("_") for t in texts)
-    assert report._png(fig).startswith(PNG_MAGIC)
+    assert report.png_bytes(fig).startswith(PNG_MAGIC)
 
 
 def test_information_figure_without_history(calibrated):
@@ -501,4 +501,4 @@ def test_information_figure_without_history(calibrated):
     (info,) = bottom.axes
     assert info.get_title() == f"I(m) of the parameters: {fixed.map_information:.4f} bits/cell"
     assert _legend_texts(fig) == []
-    assert report._png(fig).startswith(PNG_MAGIC)
+    assert report.png_bytes(fig).startswith(PNG_MAGIC)

@@ -32,29 +32,42 @@ def _half_turn(h: float) -> tuple[float, float]:
     return math.cos(h), math.sin(h)
 
 
-@nb.njit(cache=True)
-def integrate_at(dphi, floor_of_interval, wheel_params, wanted, out) -> None:
-    """Poses after interval ``wanted[k] - 1`` (i.e. at wheel sample ``wanted[k]``).
+STATE_SIZE = 5
+"""An integration state: x, y, th, and the heading's unit vector (cos th, sin th)."""
 
+
+def start_state() -> np.ndarray:
+    """The state at the origin, heading 0: where every integration starts."""
+    return np.array([0.0, 0.0, 0.0, 1.0, 0.0])
+
+
+@nb.njit(cache=True)
+def integrate_from(state, dphi, floor_of_interval, wheel_params, wanted, out) -> None:
+    """Continue the integration in ``state`` over ``dphi``: poses after interval
+    ``wanted[k] - 1`` (i.e. at sample ``wanted[k]`` counted from the state's sample 0).
+
+    ``state`` (STATE_SIZE,) is updated in place to the end of the last interval
+    integrated (all of them unless ``wanted`` ends earlier), so a stream of
+    increments fed in pieces gives the same poses as one call over all of them.
     ``dphi`` (N, 2) left/right increments, ``floor_of_interval`` (N,) int,
-    ``wheel_params`` (F, 3) rows (Rl, Rr, l), ``wanted`` sorted sample indices
-    in [0, N]; ``out`` (len(wanted), 3) receives (x, y, th). Starts at (0, 0, 0).
+    ``wheel_params`` (F, 3) rows (Rl, Rr, l), ``wanted`` sorted sample indices in
+    [0, N]; ``out`` (len(wanted), 3) receives (x, y, th).
     """
-    x = 0.0
-    y = 0.0
-    th = 0.0
-    c = 1.0
-    s = 0.0
+    x = state[0]
+    y = state[1]
+    th = state[2]
+    c = state[3]
+    s = state[4]
     k = 0
     n_wanted = wanted.shape[0]
     while k < n_wanted and wanted[k] == 0:
-        out[k, 0] = 0.0
-        out[k, 1] = 0.0
-        out[k, 2] = 0.0
+        out[k, 0] = x
+        out[k, 1] = y
+        out[k, 2] = th
         k += 1
     for i in range(dphi.shape[0]):
         if k >= n_wanted:
-            return
+            break
         f = floor_of_interval[i]
         left = dphi[i, 0] * wheel_params[f, 0]
         right = dphi[i, 1] * wheel_params[f, 1]
@@ -74,6 +87,24 @@ def integrate_at(dphi, floor_of_interval, wheel_params, wanted, out) -> None:
             out[k, 1] = y
             out[k, 2] = th
             k += 1
+    state[0] = x
+    state[1] = y
+    state[2] = th
+    state[3] = c
+    state[4] = s
+
+
+@nb.njit(cache=True)
+def integrate_at(dphi, floor_of_interval, wheel_params, wanted, out) -> None:
+    """Poses after interval ``wanted[k] - 1`` (i.e. at wheel sample ``wanted[k]``),
+    starting at (0, 0, 0); arguments as :func:`integrate_from`."""
+    state = np.empty(STATE_SIZE)
+    state[0] = 0.0
+    state[1] = 0.0
+    state[2] = 0.0
+    state[3] = 1.0
+    state[4] = 0.0
+    integrate_from(state, dphi, floor_of_interval, wheel_params, wanted, out)
 
 
 def integrate(

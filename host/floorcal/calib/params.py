@@ -170,16 +170,42 @@ def _numbers(
     return out
 
 
-def read_calibration(path: str | Path) -> Calibration:
-    """A calibration.json-shaped file (calibrate's output, or written by hand)."""
+def load_calibration_data(path: str | Path) -> Any:
+    """The JSON value of a calibration file, as read (one-line errors name the file)."""
     try:
         with open(path, encoding="utf-8") as f:
-            data = json.load(f)
+            return json.load(f)
     except OSError as err:
         raise _cannot("read", str(path), os_reason(err)) from None
     except (UnicodeDecodeError, json.JSONDecodeError) as err:
         raise _cannot("read", str(path), f"not valid JSON ({err})") from None
-    return Calibration.from_dict(data, str(path))
+
+
+def read_calibration(path: str | Path) -> Calibration:
+    """A calibration.json-shaped file (calibrate's output, or written by hand)."""
+    return Calibration.from_dict(load_calibration_data(path), str(path))
+
+
+def wheel_spread(data: Any, calibration: Calibration) -> dict[str, tuple[float, float, float]]:
+    """The spread (Rl, Rr, l) of every floor of ``calibration`` from calibration.json's
+    ``spread`` section; a file without one (written by hand) gives zeros. A spread that
+    is not a finite number >= 0 is an error naming it."""
+    section = data.get("spread") if isinstance(data, Mapping) else None
+    floors = section.get("floors", {}) if isinstance(section, Mapping) else {}
+    if not isinstance(floors, Mapping):
+        raise _cannot("read", calibration.source, "spread.floors is not a mapping")
+    out: dict[str, tuple[float, float, float]] = {}
+    for name in calibration.floors:
+        entry = floors.get(name)
+        if entry is None:
+            out[name] = (0.0, 0.0, 0.0)
+            continue
+        values = _numbers(calibration.source, f"spread.floors.{name}", entry, WHEEL_KEYS, False)
+        bad = [k for k, v in values.items() if v < 0]
+        if bad:
+            raise _cannot("read", calibration.source, f"spread.floors.{name}.{bad[0]} is negative")
+        out[name] = tuple(values[k] for k in WHEEL_KEYS)  # type: ignore[assignment]
+    return out
 
 
 def truth_of(session: Session) -> Calibration | None:

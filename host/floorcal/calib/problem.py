@@ -268,7 +268,9 @@ def _warn(messages: list[str], text: str) -> None:
     warnings.warn(text, CalibrationWarning, stacklevel=3)
 
 
-def _wheel_increments(session: Session) -> tuple[np.ndarray, np.ndarray]:
+def session_wheel_increments(session: Session) -> tuple[np.ndarray, np.ndarray]:
+    """The wheel stamps in time order (repeated stamps dropped), (N + 1,), and the wheel
+    rotations between them, (N, 2) rad (left, right)."""
     wheels = session.wheels
     if wheels is None or len(wheels) < 2:
         raise ProblemError(f"{session.source}: no wheel data (/wheels) to integrate odometry from")
@@ -313,6 +315,14 @@ def merge_short_runs(
     return labels
 
 
+def interval_floors(decision_t: np.ndarray, codes: np.ndarray, stamps: np.ndarray) -> np.ndarray:
+    """The floor code of every wheel interval (between ``stamps[i]`` and ``stamps[i + 1]``):
+    that of the last decision at or before the interval's start, or of the first decision
+    for intervals before any (``decision_t`` sorted)."""
+    idx = np.searchsorted(decision_t, stamps[:-1], side="right") - 1
+    return codes[np.clip(idx, 0, None)]
+
+
 def _floors(
     session: Session, config: RobotConfig, stamps: np.ndarray, min_run_s: float, msgs: list[str]
 ):
@@ -330,9 +340,7 @@ def _floors(
     labels = list(dict.fromkeys(str(v) for v in class_label))
     code = {name: i for i, name in enumerate(labels)}
     codes = np.array([code[str(v)] for v in class_label], dtype=np.int64)
-    # Each interval takes the last decision at or before its start.
-    idx = np.searchsorted(class_t, stamps[:-1], side="right") - 1
-    floor_of_interval = codes[np.clip(idx, 0, None)]
+    floor_of_interval = interval_floors(class_t, codes, stamps)
     unused = [f for f in config.floors if f not in code]
     if unused:
         _warn(msgs, f"config floors {unused} do not appear in /floor/class")
@@ -344,7 +352,7 @@ def build_problem(
 ) -> Problem:
     """Arrange ``session`` for calibration; its ``source`` names the log in messages."""
     msgs: list[str] = []
-    stamps, dphi = _wheel_increments(session)
+    stamps, dphi = session_wheel_increments(session)
     labels, floor_of_interval = _floors(session, config, stamps, settings.min_floor_run_s, msgs)
     # Drop floors with no intervals at all (e.g. a label seen only before the wheels start).
     present = np.unique(floor_of_interval)

@@ -250,7 +250,7 @@ def read_map_yaml(path: str | Path) -> dict[str, Any]:
 # --- figures ------------------------------------------------------------------------------------
 
 
-def _png(fig: Figure) -> bytes:
+def png_bytes(fig: Figure) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=DPI)
     return buf.getvalue()
@@ -261,13 +261,13 @@ POSES_ACROSS = 40
 would merge into a band that hides the floor colour of the trajectory under them."""
 
 
-def _floor_colours(n: int) -> list[Any]:
+def floor_colours(n: int) -> list[Any]:
     # Saturated colours that stand out on a grey map.
     base = ["tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:cyan", "tab:olive"]
     return [base[i % len(base)] for i in range(n)]
 
 
-def _floor_paths(
+def floor_paths(
     traj: np.ndarray, floor_of_interval: np.ndarray, n_floors: int
 ) -> list[np.ndarray]:
     """Per floor, its runs of the trajectory as one (K, 2) polyline with NaN rows between runs.
@@ -294,7 +294,7 @@ def _spaced_poses(poses: np.ndarray, spacing: float) -> np.ndarray:
     return poses[first]
 
 
-def _map_view(ax: Axes, image: np.ndarray, spec: GridSpec, traj: np.ndarray) -> None:
+def map_view(ax: Axes, image: np.ndarray, spec: GridSpec, traj: np.ndarray) -> None:
     """Limit ``ax`` to the observed cells and the trajectory: the grid has a margin for
     other parameters' maps, which would shrink the map to a corner of the figure."""
     x1 = spec.x0 + spec.width * spec.resolution
@@ -328,16 +328,16 @@ def map_figure(result: CalibrationResult) -> Figure:
 
     traj = np.asarray(result.trajectory)[:, :2]
     floors = result.problem.space.floors
-    paths = _floor_paths(traj, result.problem.floor_of_interval, len(floors))
+    paths = floor_paths(traj, result.problem.floor_of_interval, len(floors))
     # A white casing keeps the floor colour legible where the path crosses dark walls.
     casing = [patheffects.withStroke(linewidth=3.2, foreground="white")]
     handles = []
-    for label, colour, path in zip(floors, _floor_colours(len(floors)), paths, strict=True):
+    for label, colour, path in zip(floors, floor_colours(len(floors)), paths, strict=True):
         if len(path):
             handles += ax.plot(path[:, 0], path[:, 1], "-", color=colour, lw=1.6,
                                path_effects=casing, label=f"floor {label}", zorder=3)  # fmt: skip
 
-    _map_view(ax, image, spec, traj)
+    map_view(ax, image, spec, traj)
     # Above the trajectory but small and spaced out, so its colour shows between them.
     poses = np.asarray(result.scan_poses)
     if len(poses):
@@ -511,7 +511,7 @@ def map_files(result: CalibrationResult) -> dict[str, bytes]:
     return {
         "map.pgm": pgm_bytes(map_image(result.grid_counts, spec)),
         "map.yaml": map_yaml_text(spec, "map.pgm").encode(),
-        "map.png": _png(map_figure(result)),
+        "map.png": png_bytes(map_figure(result)),
     }
 
 
@@ -549,7 +549,7 @@ def write_calibration(
         "calibration.json": json_text(calibration_json(result, truth)).encode(),
         "calibration.yaml": ros_yaml_text(result.calibration, result.map_information).encode(),
         **map_files(result),
-        "mi.png": _png(information_figure(result)),
+        "mi.png": png_bytes(information_figure(result)),
         **ros2_files(result.calibration),
     }
     return write_files(out_dir, contents)

@@ -73,6 +73,9 @@ class LogClassifier:
             "classifier_model": self.model.name,
             "classifier_model_sha256": self.model.sha256,
             "classifier_features": self.model.features,
+            # The decision lag follows from these (floorcal.odometry.decision_lag).
+            "classifier_window": str(self.model.window),
+            "classifier_step": str(self.model.step),
         }
 
     def classify_session(self, session: Session) -> float | None:

@@ -103,6 +103,29 @@ class FloorClasses:
 
 
 @dataclass
+class OdometryTrack:
+    """One odometry as ``nav_msgs/Odometry`` messages carry it, planar: one row per message.
+
+    The pose of ``child_frame_id`` in ``frame_id`` (x, y, yaw) and the twist in
+    ``child_frame_id`` (forward speed, turn rate); covariances over those planar
+    components (the messages' z, roll and pitch are exactly zero and so are their
+    covariances).
+    """
+
+    stamps: np.ndarray  # (N,) float64, s
+    pose: np.ndarray  # (N, 3) float64: x (m), y (m), yaw (rad)
+    twist: np.ndarray  # (N, 2) float64: linear.x (m/s), angular.z (rad/s)
+    pose_covariance: np.ndarray  # (N, 3, 3) float64 over (x, y, yaw)
+    twist_covariance: np.ndarray  # (N, 2, 2) float64 over (linear.x, angular.z)
+    topic: str = "/odom"
+    frame_id: str = "odom"
+    child_frame_id: str = "base_link"
+
+    def __len__(self) -> int:
+        return len(self.stamps)
+
+
+@dataclass
 class Session:
     """One recorded (or simulated) drive.
 
