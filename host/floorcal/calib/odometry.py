@@ -41,7 +41,7 @@ def start_state() -> np.ndarray:
     return np.array([0.0, 0.0, 0.0, 1.0, 0.0])
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def integrate_from(state, dphi, floor_of_interval, wheel_params, wanted, out) -> None:
     """Continue the integration in ``state`` over ``dphi``: poses after interval
     ``wanted[k] - 1`` (i.e. at sample ``wanted[k]`` counted from the state's sample 0).

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Iterable, Iterator
-from dataclasses import dataclass
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -469,23 +469,39 @@ def _scans_from_rows(path: Path, a: _Accumulator) -> LaserScans:
 # ---------------------------------------------------------------- rewriting
 
 
-def rewrite_floor_class(
+@dataclass
+class AddedTopic:
+    """A topic :func:`copy_log` writes into the copy (replacing a topic of that name)."""
+
+    topic: str
+    schema_name: str  # e.g. "nav_msgs/msg/Odometry"
+    schema_text: str  # ros2msg text
+    messages: Iterable[tuple[int, bytes]]  # (log_time ns, CDR bytes), in log-time order
+    metadata: dict[str, str] = field(default_factory=dict)  # channel metadata
+
+
+def copy_log(
     src: str | os.PathLike[str],
     dest: str | os.PathLike[str],
-    decisions: FloorClasses,
+    added: Sequence[AddedTopic],
     info: dict[str, str] | None = None,
 ) -> None:
-    """Copy MCAP log ``src`` to ``dest`` (atomically) with ``/floor/class`` = ``decisions``.
+    """Copy MCAP log ``src`` to ``dest`` (atomically) with the ``added`` topics.
 
-    Other messages, channels, schemas, metadata and attachments are copied
-    unchanged; ``info`` entries are added to the ``floorcal.session`` metadata.
-    ``dest`` may be ``src``: the new file replaces it only once complete.
+    Every other message (data, log and publish time, sequence), channel (also
+    those without messages), schema in use, metadata record and attachment is
+    copied unchanged; ``info`` entries are added to the ``floorcal.session``
+    metadata. A topic of ``added`` that ``src`` already has is replaced: its old
+    channel and messages are left out. The added messages (``publish_time`` =
+    ``log_time``, ``sequence`` 0) are merged with the copied ones by log time,
+    an added message going before a copied one of the same time. ``dest`` may be
+    ``src``: the new file replaces it only once complete.
+
+    Raises what opening, reading or writing raises (``OSError``, the MCAP
+    reader's exceptions on bad bytes): the callers word the error.
     """
     src, dest = Path(src), Path(dest)
-    new_messages = [
-        (round(float(t) * 1e9), cdr.encode_floor_class(float(t), int(c), str(lab)))
-        for t, c, lab in zip(decisions.stamps, decisions.class_id, decisions.labels, strict=True)
-    ]
+    replaced = {a.topic for a in added}
     with open(src, "rb") as stream, replacing(dest) as out:
         reader = make_reader(stream)
         header = reader.get_header()
@@ -494,18 +510,19 @@ def rewrite_floor_class(
             profile=header.profile or "ros2",
             library=f"{LIBRARY_IDENTIFIER} floorcal/{floorcal.__version__}",
         )
-        schema_ids: dict[int, int] = {}
+        schemas_written: dict[tuple[str, str, bytes], int] = {}  # one record per schema
+
+        def schema_id(name: str, encoding: str, data: bytes) -> int:
+            key = (name, encoding, bytes(data))
+            if key not in schemas_written:
+                schemas_written[key] = writer.register_schema(name, encoding, key[2])
+            return schemas_written[key]
+
         channel_ids: dict[int, int] = {}
 
-        def channel_id(schema, channel) -> int:
+        def channel_id(schema: Schema | None, channel: Channel) -> int:
             if channel.id not in channel_ids:
-                sid = 0
-                if schema is not None:
-                    if schema.id not in schema_ids:
-                        schema_ids[schema.id] = writer.register_schema(
-                            schema.name, schema.encoding, schema.data
-                        )
-                    sid = schema_ids[schema.id]
+                sid = 0 if schema is None else schema_id(schema.name, schema.encoding, schema.data)
                 channel_ids[channel.id] = writer.register_channel(
                     channel.topic, channel.message_encoding, sid, dict(channel.metadata)
                 )
@@ -515,19 +532,24 @@ def rewrite_floor_class(
         if summary is not None:  # keep every channel, also those without messages
             for cid in sorted(summary.channels):
                 channel = summary.channels[cid]
-                if channel.topic != CLASS_TOPIC:
+                if channel.topic not in replaced:
                     channel_id(summary.schemas.get(channel.schema_id), channel)
-        class_schema = writer.register_schema(
-            FLOOR_CLASS, "ros2msg", SCHEMA_TEXT[FLOOR_CLASS].encode()
-        )
-        class_channel = writer.register_channel(CLASS_TOPIC, "cdr", class_schema)
-        pending = iter(new_messages)
+        new_channels = [
+            writer.register_channel(
+                a.topic,
+                "cdr",
+                schema_id(a.schema_name, "ros2msg", a.schema_text.encode()),
+                dict(a.metadata),
+            )
+            for a in added
+        ]
+        pending = _merge_added(new_channels, added)
         next_new = next(pending, None)
         for schema, channel, message in reader.iter_messages(log_time_order=True):
-            if channel.topic == CLASS_TOPIC:
+            if channel.topic in replaced:
                 continue
             while next_new is not None and next_new[0] <= message.log_time:
-                writer.add_message(class_channel, next_new[0], next_new[1], next_new[0])
+                writer.add_message(next_new[1], next_new[0], next_new[2], next_new[0])
                 next_new = next(pending, None)
             writer.add_message(
                 channel_id(schema, channel),
@@ -537,7 +559,7 @@ def rewrite_floor_class(
                 message.sequence,
             )
         while next_new is not None:
-            writer.add_message(class_channel, next_new[0], next_new[1], next_new[0])
+            writer.add_message(next_new[1], next_new[0], next_new[2], next_new[0])
             next_new = next(pending, None)
         has_session = False
         for record in reader.iter_metadata():
@@ -551,3 +573,37 @@ def rewrite_floor_class(
         for a in reader.iter_attachments():
             writer.add_attachment(a.create_time, a.log_time, a.name, a.media_type, a.data)
         writer.finish()
+
+
+def _merge_added(
+    channels: list[int], added: Sequence[AddedTopic]
+) -> Iterator[tuple[int, int, bytes]]:
+    """(log_time, channel id, data) of every added message, by log time (stable)."""
+    import heapq
+
+    def tagged(i: int) -> Iterator[tuple[int, int, int, bytes]]:
+        for log_time, data in added[i].messages:
+            yield log_time, i, channels[i], data
+
+    for log_time, _i, channel, data in heapq.merge(*(tagged(i) for i in range(len(added)))):
+        yield log_time, channel, data
+
+
+def rewrite_floor_class(
+    src: str | os.PathLike[str],
+    dest: str | os.PathLike[str],
+    decisions: FloorClasses,
+    info: dict[str, str] | None = None,
+) -> None:
+    """Copy MCAP log ``src`` to ``dest`` (atomically) with ``/floor/class`` = ``decisions``.
+
+    Other messages, channels, schemas, metadata and attachments are copied
+    unchanged; ``info`` entries are added to the ``floorcal.session`` metadata.
+    ``dest`` may be ``src``: the new file replaces it only once complete.
+    """
+    new_messages = [
+        (round(float(t) * 1e9), cdr.encode_floor_class(float(t), int(c), str(lab)))
+        for t, c, lab in zip(decisions.stamps, decisions.class_id, decisions.labels, strict=True)
+    ]
+    topic = AddedTopic(CLASS_TOPIC, FLOOR_CLASS, SCHEMA_TEXT[FLOOR_CLASS], new_messages)
+    copy_log(src, dest, [topic], info)

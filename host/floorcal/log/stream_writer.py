@@ -14,6 +14,12 @@ recording needs:
   ``floorcal repair`` recovers everything up to the last flush;
 - :meth:`StreamWriter.close` writes the last chunk, the summary and the footer.
 
+Odometry (:meth:`StreamWriter.odometry`, ``nav_msgs/Odometry``) and transforms
+(:meth:`StreamWriter.transforms`, ``/tf`` and ``/tf_static``) use the message
+builders of :mod:`floorcal.log.odom_io`; their schemas are registered when the
+first such message is written, so a recording without them holds exactly the
+session-log schemas.
+
 The writer is not thread-safe: the recorder calls it from one writer thread.
 """
 
@@ -22,6 +28,7 @@ from __future__ import annotations
 import math
 import os
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import IO, Any
 
@@ -31,6 +38,7 @@ from mcap_ros2._dynamic import serialize_dynamic
 
 import floorcal
 from floorcal.errors import os_reason
+from floorcal.log import odom_io
 from floorcal.log.mcap_io import KNOWN_TYPES, LogError, _metadata_strings, _stamp
 from floorcal.log.schemas import (
     CLASS_TOPIC,
@@ -39,8 +47,14 @@ from floorcal.log.schemas import (
     FLOOR_CLASS,
     JOINT_STATE,
     LASER_SCAN,
+    ODOMETRY,
+    ODOMETRY_SCHEMA_TEXT,
     SCHEMA_TEXT,
     SESSION_METADATA,
+    TF_MESSAGE,
+    TF_STATIC_METADATA,
+    TF_STATIC_TOPIC,
+    TF_TOPIC,
     WHEELS_TOPIC,
 )
 from floorcal.log.session import WHEEL_NAMES
@@ -97,24 +111,50 @@ class StreamWriter:
                 name, "ros2msg", SCHEMA_TEXT[name].encode()
             )
             self._encoders[name] = serialize_dynamic(name, SCHEMA_TEXT[name])[name]
-        self._channels: dict[str, int] = {}
+        self._channels: dict[str, tuple[int, str]] = {}  # topic -> (channel id, type)
         self._mcap.add_metadata(SESSION_METADATA, _metadata_strings(info))
         self._last_flush = time.monotonic()
         self.flush()
 
     # -- messages ----------------------------------------------------------------
-    def _channel(self, topic: str, type_name: str) -> int:
-        cid = self._channels.get(topic)
-        if cid is None:
-            cid = self._channels[topic] = self._mcap.register_channel(
-                topic, "cdr", self._schemas[type_name]
+    def _schema(self, type_name: str) -> int:
+        """Schema id of ``type_name``; odometry types are registered on first use."""
+        sid = self._schemas.get(type_name)
+        if sid is None:
+            text = ODOMETRY_SCHEMA_TEXT[type_name]
+            sid = self._schemas[type_name] = self._mcap.register_schema(
+                type_name, "ros2msg", text.encode()
             )
-        return cid
+            self._encoders[type_name] = odom_io.encoder(type_name)
+        return sid
 
-    def _write(self, topic: str, type_name: str, stamp_s: float, log_s: float, msg: Any) -> None:
+    def _channel(self, topic: str, type_name: str, metadata: dict[str, str] | None = None) -> int:
+        known = self._channels.get(topic)
+        if known is None:
+            cid = self._mcap.register_channel(
+                topic, "cdr", self._schema(type_name), dict(metadata or {})
+            )
+            known = self._channels[topic] = (cid, type_name)
+        elif known[1] != type_name:
+            raise LogError(
+                f"Could not write log {self.path}: topic {topic} has type {known[1]}, "
+                f"not {type_name}"
+            )
+        return known[0]
+
+    def _write(
+        self,
+        topic: str,
+        type_name: str,
+        stamp_s: float,
+        log_s: float,
+        msg: Any,
+        metadata: dict[str, str] | None = None,
+    ) -> None:
+        cid = self._channel(topic, type_name, metadata)
         data = self._encoders[type_name](msg)
         log_ns = _ns(log_s + self.stamp_epoch)
-        self._mcap.add_message(self._channel(topic, type_name), log_ns, data, log_ns)
+        self._mcap.add_message(cid, log_ns, data, log_ns)
         self.messages += 1
 
     def _header(self, t: float, frame_id: str = "") -> dict[str, Any]:
@@ -186,6 +226,47 @@ class StreamWriter:
     def floor_class(self, stamp_s: float, log_s: float, class_id: int, label: str) -> None:
         msg = {"header": self._header(stamp_s), "class_id": int(class_id), "label": str(label)}
         self._write(CLASS_TOPIC, FLOOR_CLASS, stamp_s, log_s, msg)
+
+    def odometry(
+        self,
+        topic: str,
+        stamp_s: float,
+        log_s: float,
+        frame_id: str,
+        child_frame_id: str,
+        pose: Sequence[float],
+        twist: Sequence[float],
+        pose_cov: Any,
+        twist_cov: Any,
+    ) -> None:
+        """One ``nav_msgs/Odometry`` on ``topic``: planar pose (x, y, yaw) of
+        ``child_frame_id`` in ``frame_id``, twist (linear.x, angular.z), covariances
+        3x3 over (x, y, yaw) and 2x2 over (linear.x, angular.z) (see
+        :func:`floorcal.log.odom_io.odometry_message`)."""
+        msg = odom_io.odometry_message(
+            stamp_s + self.stamp_epoch,
+            frame_id,
+            child_frame_id,
+            pose,
+            twist,
+            pose_cov,
+            twist_cov,
+        )
+        self._write(topic, ODOMETRY, stamp_s, log_s, msg)
+
+    def transforms(
+        self,
+        stamp_s: float,
+        log_s: float,
+        transforms: Sequence[odom_io.Transform],
+        static: bool = False,
+    ) -> None:
+        """One ``tf2_msgs/TFMessage`` of ``(parent, child, x, y, yaw)`` transforms on
+        ``/tf``, or with ``static`` on ``/tf_static`` (a channel with transient-local
+        QoS metadata, so a replay latches it: write the static transforms once)."""
+        topic = TF_STATIC_TOPIC if static else TF_TOPIC
+        msg = odom_io.tf_message(stamp_s + self.stamp_epoch, transforms)
+        self._write(topic, TF_MESSAGE, stamp_s, log_s, msg, TF_STATIC_METADATA if static else None)
 
     # -- durability ---------------------------------------------------------------
     def maybe_flush(self) -> bool:

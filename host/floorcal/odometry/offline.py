@@ -89,6 +89,7 @@ class OdometryRun:
     floor_of_interval: np.ndarray  # (N - 1,) the floor moving the robot from sample i to i + 1
     lag_s: float  # how much earlier the floor decisions were applied than their stamps
     unknown_floors: list[str] = field(default_factory=list)  # labels without parameters
+    spread: bool = False  # whether the covariance carries the calibration's spread
 
 
 def floor_codes(
@@ -139,4 +140,5 @@ def session_odometry(
         topic=topic,
         child_frame_id=child_frame_id,
     )
-    return OdometryRun(track, list(odometry.floors), codes, lag_s, unknown)
+    return OdometryRun(track, list(odometry.floors), codes, lag_s, unknown,
+                       odometry.has_covariance)  # fmt: skip

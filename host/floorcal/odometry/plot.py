@@ -2,10 +2,10 @@
 
 Top: the map of the log's scans placed along the first calibration's trajectory
 (the calibration's own map code, :func:`floorcal.calib.engine.evaluate_params`),
-the first odometry coloured by floor, a second one dashed. Bottom: against
-time, the distance between the two odometries' positions and the difference of
-their headings, with the first one's 1-sigma position uncertainty (from the
-calibration's spread).
+the first odometry coloured by floor, a second one dashed. Bottom (when there is
+something to show): against time, the distance between the two odometries'
+positions and the difference of their headings, and the first one's 1-sigma
+position uncertainty (from the calibration's spread, when it has one).
 """
 
 from __future__ import annotations
@@ -68,10 +68,11 @@ def _path_panel(
 def _drift_panel(ax: Axes, runs: list[tuple[str, OdometryRun]]) -> None:
     first_name, first = runs[0]
     t = first.track.stamps - first.track.stamps[0]
-    cov = first.track.pose_covariance
-    sigma = np.sqrt(np.clip(cov[:, 0, 0] + cov[:, 1, 1], 0.0, None))
-    ax.plot(t, 1000.0 * sigma, color="tab:gray", lw=1.0,
-            label=f"{first_name}: 1-sigma position from the calibration's spread")  # fmt: skip
+    if first.spread:
+        cov = first.track.pose_covariance
+        sigma = np.sqrt(np.clip(cov[:, 0, 0] + cov[:, 1, 1], 0.0, None))
+        ax.plot(t, 1000.0 * sigma, color="tab:gray", lw=1.0,
+                label=f"{first_name}: 1-sigma position from the calibration's spread")  # fmt: skip
     heading = None
     for name, run in runs[1:]:
         d = run.track.pose - first.track.pose
@@ -88,7 +89,9 @@ def _drift_panel(ax: Axes, runs: list[tuple[str, OdometryRun]]) -> None:
         heading.set_ylabel("heading (deg)", color="tab:blue")
         more = heading.get_legend_handles_labels()
         handles, labels = handles + more[0], labels + more[1]
-    ax.legend(handles, labels, loc="upper left", fontsize="small")
+    if handles:
+        ax.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, -0.22), ncols=2,
+                  fontsize="small")  # fmt: skip
     ax.set_title("drift between the odometries" if len(runs) > 1
                  else "position uncertainty from the calibration")  # fmt: skip
 
@@ -99,12 +102,16 @@ def odometry_figure(
     """The figure of ``runs`` (name, run), the first the reference, over ``mapped``'s map."""
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(FIGSIZE[0], FIGSIZE[1] * 1.5), layout="constrained")
-    top, bottom = fig.subplots(2, 1, height_ratios=(2.2, 1.0))
+    drift = len(runs) > 1 or runs[0][1].spread  # else the lower panel would be empty
+    fig = Figure(figsize=(FIGSIZE[0], FIGSIZE[1] * (1.5 if drift else 1.0)), layout="constrained")
+    if drift:
+        top, bottom = fig.subplots(2, 1, height_ratios=(2.2, 1.0))
+        _drift_panel(bottom, runs)
+    else:
+        top = fig.add_subplot()
     _path_panel(top, runs, mapped)
     first = runs[0][1].track
     travel = float(np.hypot(*np.diff(first.pose[:, :2], axis=0).T).sum())
     duration = float(first.stamps[-1] - first.stamps[0]) if len(first) else math.nan
     top.set_title(f"{title}: {travel:.1f} m in {duration:.0f} s")
-    _drift_panel(bottom, runs)
     return fig
