@@ -17,11 +17,18 @@ import numpy as np
 import pytest
 
 from floorcal.device.transport import DeviceDisconnected
-from floorcal.log.mcap_io import LogError, read_session
+from floorcal.log.mcap_io import LogError, describe, read_session
 from floorcal.log.repair import repair_log
 from floorcal.log.schemas import SESSION_METADATA
 from floorcal.log.stream_writer import StreamWriter
-from floorcal.record.readings import ColourReading, Reading, ScanReading, Stamp, WheelReading
+from floorcal.record.readings import (
+    ColourReading,
+    FloorReading,
+    Reading,
+    ScanReading,
+    Stamp,
+    WheelReading,
+)
 from floorcal.record.recorder import Recorder, RecordError
 from floorcal.record.session_file import (
     DeviceSpec,
@@ -249,6 +256,9 @@ class FakeDevice:
                     ScanReading(stamp, self.name, np.ones(10, np.float32), -1.0, 0.2, 0.02, 5.6,
                                 0.1, 1e-4)
                 )  # fmt: skip
+            elif self.kind == "floor":  # the board's decisions: floor a, b, a, ... a second each
+                code = int(t) % 2
+                out.append(FloorReading(stamp, code, "ab"[code]))
             else:
                 out.append(ColourReading(stamp, (t, 0.0, 0.0, 0.0), True))
         if not out:
@@ -358,6 +368,47 @@ def test_recorder_stop_from_another_thread_closes_the_log(tmp_path: Path) -> Non
     rec.finish()
     s = read_session(out)  # complete: footer and summary
     assert len(s.colour) > 100
+
+
+def test_recorder_writes_live_odometry(tmp_path: Path) -> None:
+    """/odom live from the wheels and the board's floor decisions: the same as the offline
+    odometry of the recorded log with the decisions as stamped (no lag compensation)."""
+    from floorcal.calib.params import Calibration, LaserPose, WheelParams
+    from floorcal.log.odom_io import read_odometry
+    from floorcal.odometry import FloorAwareOdometry, session_odometry
+
+    calibration = Calibration(
+        {"a": WheelParams(0.095, 0.096, 2.8), "b": WheelParams(0.090, 0.097, 2.7)},
+        {"laser1": LaserPose(0.07, -0.14, -0.8)},
+        "live test",
+    )  # fmt: skip
+    spread = {"a": (1e-4, 1e-4, 1e-3), "b": (1e-4, 1e-4, 1e-3)}
+    session = SessionFile({
+        "wheels": DeviceSpec("wheels", "pioneer", "/fake/w", 9600),
+        "board": DeviceSpec("board", "colour_board", "/fake/c", 115200),
+    })  # fmt: skip
+    fake = {"wheels": FAKE["wheels"], "board": {**FAKE["colour"], "period_s": 0.1, "kind": "floor"}}
+    out = tmp_path / "live.mcap"
+    rec = Recorder(session, out, duration_s=3.0,
+                   device_factory=lambda spec: FakeDevice(spec, **fake[spec.name]),  # type: ignore[arg-type]
+                   odometry=FloorAwareOdometry(calibration, spread))  # fmt: skip
+    rec.start()
+    rec.wait(tick_s=0.5)
+    rec.finish()
+    live = read_odometry(out)
+    logged = read_session(out)
+    assert logged.info["odometry"].startswith("/odom live from live test")
+    offline = session_odometry(logged, FloorAwareOdometry(calibration, spread), 0.0).track
+    assert len(live) == len(offline) > 100
+    np.testing.assert_allclose(live.stamps, offline.stamps, atol=1e-6)
+    # Live, a decision counts from when it is written; offline, from its stamp: the two
+    # differ by at most an interval or two at each floor change.
+    assert np.abs(live.pose - offline.pose).max() < 2e-3
+    assert np.abs(live.pose_covariance[-1] - offline.pose_covariance[-1]).max() < 1e-5
+    assert live.pose_covariance[-1].max() > 0
+    assert {str(v) for v in logged.floor_class.labels} == {"a", "b"}
+    counts = {t.topic: t.count for t in describe(out)[0]}
+    assert counts["/tf"] == len(live) and counts["/tf_static"] == 1
 
 
 def test_record_cli_refuses_existing_log_and_bad_session(tmp_path: Path) -> None:

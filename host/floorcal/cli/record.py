@@ -41,6 +41,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="FLOOR",
         help="the floor driven on, stored as 'label' in the session metadata (training drives)",
     )
+    p.add_argument(
+        "--params",
+        metavar="CALIBRATION.json",
+        help="also write /odom and /tf live: the wheels integrated with this calibration's "
+        "parameters of the floor the board decides (as the decisions arrive, without the "
+        "lag compensation 'floorcal odometry' applies afterwards)",
+    )
     p.add_argument("--force", action="store_true", help="replace LOG.mcap if it exists")
     p.set_defaults(func=run)
 
@@ -87,6 +94,11 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     session = load_session(args.session)
     check_output_file(out, args.force, RecordError, "log")
+    odometry = None
+    if args.params:
+        from floorcal.odometry import FloorAwareOdometry
+
+        odometry = FloorAwareOdometry.from_file(args.params)
     console = make_console(stderr=True)
     terminal = is_terminal(stderr=True)
     recorder = Recorder(
@@ -95,6 +107,7 @@ def run(args: argparse.Namespace) -> int:
         label=args.label,
         duration_s=args.duration,
         on_notice=lambda line: console.print(line, markup=False),
+        odometry=odometry,
     )
 
     def on_signal(signum: int, frame: object) -> None:

@@ -21,6 +21,13 @@ Time
     Stamps and MCAP log times (arrival) are written as Unix time: the host's
     monotonic time plus the offset ``time.time() - time.monotonic()`` taken
     once at the start (stored as ``monotonic_to_unix_s`` in the metadata).
+
+Odometry
+    With a :class:`~floorcal.odometry.FloorAwareOdometry` the writer thread also
+    integrates every wheel reading as it writes it, with the parameters of the floor
+    of the last /floor/class decision written, into ``/odom`` and odom -> base_link
+    on ``/tf`` (and base_link -> each laser once on ``/tf_static``). The decisions
+    are used as they come, so each floor change is applied about a decision lag late.
 """
 
 from __future__ import annotations
@@ -34,11 +41,12 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import floorcal
 from floorcal.device.clock import ClockMapper
 from floorcal.errors import FloorcalError
+from floorcal.log.schemas import ODOM_TOPIC
 from floorcal.log.stream_writer import StreamWriter
 from floorcal.record.devices import make_device
 from floorcal.record.readings import (
@@ -52,6 +60,11 @@ from floorcal.record.readings import (
 )
 from floorcal.record.session_file import DeviceSpec, SessionFile
 
+if TYPE_CHECKING:
+    from floorcal.odometry.floor_aware import FloorAwareOdometry
+
+ODOM_FRAME = "odom"
+BASE_FRAME = "base_link"
 STALL_S = 2.0
 """A device that gives no reading for this long is reconnected."""
 RETRY_S = 0.5
@@ -235,8 +248,10 @@ class Recorder:
         stall_s: float = STALL_S,
         open_timeout_s: float = OPEN_TIMEOUT_S,
         flush_s: float = 1.0,
+        odometry: FloorAwareOdometry | None = None,
     ) -> None:
         self.session = session
+        self.odometry = odometry
         self.out = Path(out)
         self.label = label
         self.duration_s = duration_s
@@ -282,6 +297,9 @@ class Recorder:
         info.update(self.session.info)
         if self.label is not None:
             info["label"] = self.label
+        if self.odometry is not None:
+            info["odometry"] = f"{ODOM_TOPIC} live from {self.odometry.calibration.source}"
+            info["odometry_floor_lag_s"] = 0.0  # live: the decisions as they arrive
         return info
 
     def start(self) -> None:
@@ -306,6 +324,11 @@ class Recorder:
             self.out, self.info(), stamp_epoch=self.epoch, flush_s=self.flush_s
         )
         self.started_s = time.monotonic()
+        if self.odometry is not None:
+            lasers = self.odometry.calibration.lasers
+            static = [(BASE_FRAME, j, p.x, p.y, p.yaw) for j, p in lasers.items()]
+            if static:
+                self.writer.transforms(self.started_s, self.started_s, static, static=True)
         self._writer_thread = threading.Thread(target=self._write_loop, name="writer", daemon=True)
         self._writer_thread.start()
 
@@ -327,9 +350,8 @@ class Recorder:
             self.write_error = err
             self.stop_event.set()
 
-    @staticmethod
     def _write(
-        writer: StreamWriter, spec: DeviceSpec, host: float, arrival: float, reading: Reading
+        self, writer: StreamWriter, spec: DeviceSpec, host: float, arrival: float, reading: Reading
     ) -> None:
         if isinstance(reading, ScanReading):
             writer.scan(
@@ -352,10 +374,28 @@ class Recorder:
                 (reading.left_rad, reading.right_rad),
                 (reading.left_rad_s, reading.right_rad_s),
             )
+            if self.odometry is not None:
+                self._write_odometry(writer, host, arrival, reading)
         elif isinstance(reading, ColourReading):
             writer.colour(host, arrival, reading.rgbc_hz, reading.leds_on)
         elif isinstance(reading, FloorReading):
             writer.floor_class(host, arrival, reading.class_id, reading.label)
+            if self.odometry is not None:
+                self.odometry.set_floor(reading.label)
+
+    def _write_odometry(
+        self, writer: StreamWriter, host: float, arrival: float, reading: WheelReading
+    ) -> None:
+        """/odom and odom -> base_link on /tf from one wheel reading (the floor in effect:
+        the last decision written)."""
+        assert self.odometry is not None
+        state = self.odometry.update(host, reading.left_rad, reading.right_rad)
+        if state is None:  # a repeated or out-of-order stamp moves nothing
+            return
+        writer.odometry(ODOM_TOPIC, host, arrival, ODOM_FRAME, BASE_FRAME, state.pose,
+                        state.twist, state.pose_covariance, state.twist_covariance)  # fmt: skip
+        x, y, yaw = (float(v) for v in state.pose)
+        writer.transforms(host, arrival, [(ODOM_FRAME, BASE_FRAME, x, y, yaw)])
 
     def status(self) -> Status:
         now = time.monotonic()
