@@ -262,3 +262,29 @@ def test_recorded_drive_calibrates_as_well_as_a_simulated_log(
         limit = 0.01 if key.endswith(".xy") else 0.02 if key.endswith(".yaw") else 0.001
         print(f"{key}: recorded {rec_err[key]:.5f}, simulated {value:.5f}")
         assert rec_err[key] <= 2 * value + limit, (key, rec_err[key], value)
+
+
+def test_record_with_params_writes_live_odometry(
+    devices: tuple[SimDevices, Path], drive: tuple[Session, float], tmp_path: Path
+) -> None:
+    """The board's floor decisions and the Pioneer's wheels, through the ptys, into /odom."""
+    import json
+
+    from floorcal.log.odom_io import read_odometry
+    from floorcal.odometry import FloorAwareOdometry, session_odometry
+
+    _, session_path = devices
+    sim, _ = drive
+    assert sim.truth is not None
+    params = tmp_path / "calibration.json"
+    params.write_text(json.dumps({"floors": sim.truth["floors"], "lasers": sim.truth["lasers"]}))
+    out = tmp_path / "rec.mcap"
+    assert main(["record", "--session", str(session_path), "--out", str(out),
+                 "--duration", "5", "--params", str(params)]) == 0  # fmt: skip
+    counts = {t.topic: t.count for t in describe(out)[0]}
+    assert counts["/odom"] == counts["/wheels"] == counts["/tf"] and counts["/tf_static"] == 1
+    log = read_session(out)
+    live = read_odometry(out)
+    offline = session_odometry(log, FloorAwareOdometry.from_file(params), 0.0).track
+    np.testing.assert_allclose(live.pose, offline.pose, atol=2e-3)
+    assert np.hypot(*np.diff(live.pose[:, :2], axis=0).T).sum() > 0.1  # it moved
