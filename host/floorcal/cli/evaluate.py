@@ -1,14 +1,79 @@
-"""``floorcal evaluate LOG.mcap --params calibration.json``: a map built with given parameters."""
+"""``floorcal evaluate LOG.mcap --params calibration.json``: a map built with given parameters.
+
+``--relabel OLD=NEW`` (repeatable) renames the log's /floor/class labels before
+the map is built, all at once: ``--relabel carpet1=blue_rubber --relabel
+blue_rubber=carpet1`` swaps two floors (the paper's cross-check of a wrong floor
+classification, its Fig. 12), and two labels renamed to one merge their floors.
+"""
 
 from __future__ import annotations
 
 import argparse
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 from floorcal.calib.config import DEFAULT_PRESET, PRESETS, ConfigError
 from floorcal.cli.args import check_output_dir
 from floorcal.cli.calibrate import CALIBRATION_TYPES
 from floorcal.cli.console import make_console
+from floorcal.log.session import FloorClasses
+
+
+def relabel_pair(text: str) -> tuple[str, str]:
+    """One ``--relabel`` value: ``OLD=NEW``, two non-empty floor labels."""
+    old, sep, new = text.partition("=")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected OLD=NEW (no '=')")
+    old, new = old.strip(), new.strip()
+    if not old or not new:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected OLD=NEW with both labels non-empty")
+    if "=" in new:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected OLD=NEW (more than one '=')")
+    return old, new
+
+
+class _RelabelAction(argparse.Action):
+    """Collects ``--relabel`` pairs into one mapping; a label renamed twice is a usage error."""
+
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: str | Sequence[Any] | None,
+        option_string: str | None = None,
+    ) -> None:
+        assert isinstance(values, tuple)
+        old, new = values
+        mapping: dict[str, str] = dict(getattr(namespace, self.dest, None) or {})
+        if old in mapping:
+            raise argparse.ArgumentError(
+                self, f"label {old!r} given twice ({old}={mapping[old]} and {old}={new})"
+            )
+        mapping[old] = new
+        setattr(namespace, self.dest, mapping)
+
+
+def relabel_floor_classes(
+    floor_class: FloorClasses | None, mapping: Mapping[str, str], source: str
+) -> FloorClasses | None:
+    """``floor_class`` with every label renamed by ``mapping`` at once (a swap works; labels
+    not in it stay). A label to rename that the decisions do not hold is an error naming the
+    ones they do; ``source`` names the log in it. ``class_id`` is kept as logged."""
+    if not mapping:
+        return floor_class
+    have = floor_class.label_names() if floor_class is not None else []
+    missing = [old for old in mapping if old not in have]
+    if missing:
+        raise ConfigError(
+            f"--relabel {missing[0]}={mapping[missing[0]]}: {source} has no floor "
+            f"{missing[0]!r} in /floor/class (its labels: {', '.join(have) or 'none'})"
+        )
+    assert floor_class is not None  # it has every label to rename
+    labels = np.array([mapping.get(v, v) for v in floor_class.labels.astype(str).tolist()])
+    return FloorClasses(floor_class.stamps, floor_class.class_id, labels)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -31,6 +96,17 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=DEFAULT_PRESET,
         help="which scans and projection build the map (default %(default)s)",
     )
+    p.add_argument(
+        "--relabel",
+        type=relabel_pair,
+        action=_RelabelAction,
+        default={},
+        metavar="OLD=NEW",
+        help=(
+            "rename the log's /floor/class label OLD to NEW before the map is built "
+            "(repeatable, applied all at once: give A=B and B=A to swap two floors)"
+        ),
+    )
     p.add_argument("--force", action="store_true", help="replace an evaluation already in DIR")
     p.set_defaults(func=run)
 
@@ -46,6 +122,8 @@ def run(args: argparse.Namespace) -> int:
     check_output_dir(out, ("evaluation.json",), args.force, ConfigError)
     calibration = read_calibration(args.params)
     session = read_session(args.log, types=CALIBRATION_TYPES)
+    relabel: dict[str, str] = dict(args.relabel)
+    session.floor_class = relabel_floor_classes(session.floor_class, relabel, str(args.log))
     settings = settings_for(args.preset, load_robot_config(None))
     result = evaluate_params(session, calibration, settings)
     summary = {
@@ -56,14 +134,16 @@ def run(args: argparse.Namespace) -> int:
         "preset": args.preset,
         "projection": settings.projection,
         "scan_step": settings.scan_step,
+        "relabel": relabel,
         **result.params,
         "warnings": result.warnings,
     }
     files = {"evaluation.json": json_text(summary).encode(), **map_files(result)}
     written = write_files(out, files)
+    renamed = ", ".join(f"{old}={new}" for old, new in relabel.items())
     make_console().print(
         f"I(m) = {result.map_information:.4f} bits/cell over {len(result.problem.scans)} scans "
-        f"of {args.log} with {args.params}",
+        f"of {args.log} with {args.params}" + (f", floors relabelled {renamed}" if renamed else ""),
         markup=False,
     )
     make_console(stderr=True).print(f"wrote {', '.join(str(p) for p in written)}", markup=False)
