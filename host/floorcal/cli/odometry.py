@@ -177,9 +177,12 @@ def run(args: argparse.Namespace) -> int:
             console.print(f"  floors without parameters in {source}: "
                           f"{', '.join(r.unknown_floors)} (their stretches keep the floor "
                           "before them)", markup=False)  # fmt: skip
-    how = lag.reason if args.lag is None else "--lag"
-    console.print(f"floor decisions applied {lag_s:.3g} s before their stamps ({how})",
-                  markup=False)  # fmt: skip
+    if session.floor_class is None or len(session.floor_class) == 0:
+        console.print("no floor decisions in the log: one floor throughout", markup=False)
+    else:
+        how = lag.reason if args.lag is None else "--lag"
+        console.print(f"floor decisions applied {lag_s:.3g} s before their stamps ({how})",
+                      markup=False)  # fmt: skip
     if len(runs) > 1:
         d = runs[1][2].track.pose[-1] - runs[0][2].track.pose[-1]
         console.print(f"/{runs[1][0]} ends {math.hypot(d[0], d[1]):.3f} m and "
