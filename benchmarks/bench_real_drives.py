@@ -8,27 +8,61 @@ at the nominal and at the calibrated parameters by the objective optimised and b
 paper's I(m), on the same scans; then, for every parameter both logs determine, whether
 the two agree within their spreads: |p1 - p2| <= 2 sqrt(s1^2 + s2^2).
 
+Two experiments on the scans' timing (the encoders and the scan share a text line and
+its stamp, but a URG-04LX sweeps its 682 beams over 67 ms of a 100 ms turn):
+--scan-offset S stamps every scan S seconds after its line (negative: before), and
+--sectors K splits each scan into K sectors of consecutive beams, each stamped at its
+middle beam's time (1024 steps per 100 ms turn, the middle beam at the scan's stamp), so
+the robot's motion during the sweep is followed; the scan minima (search_scans,
+refine_scans) are multiplied by K so the same beams are used. Scans a shift moves
+outside the wheel data's span are dropped by the calibration.
+
 The logs are not part of the project: give their folder with --data or
 FLOORCAL_BREEZYSLAM_DATA.
 Run: python benchmarks/bench_real_drives.py --data DIR [--preset default] [--set KEY=VALUE]
+     [--scan-offset S] [--sectors K]
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import math
 import os
 import time
 import warnings
+from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 from floorcal.calib.config import load_robot_config, settings_for
 from floorcal.calib.engine import CalibrationResult, Calibrator
-from floorcal.log.breezyslam import read_breezyslam, rover_config_path
+from floorcal.log.breezyslam import SCAN_TIME, STEPS_PER_TURN, read_breezyslam, rover_config_path
+from floorcal.log.session import Session
 
 LOGS = ("exp1", "exp2")
+STEP_TIME = SCAN_TIME / STEPS_PER_TURN  # s per URG step: 1024 steps per 100 ms turn
+
+
+def retimed(session: Session, offset: float, sectors: int) -> Session:
+    """``session`` with every scan ``offset`` s later and split into ``sectors`` sectors,
+    each stamped at its middle beam's time (the scan's middle beam at the scan's stamp)."""
+    laser = session.lasers["laser"]
+    if sectors == 1:
+        return replace(session, lasers={"laser": replace(laser, stamps=laser.stamps + offset)})
+    beams = laser.beam_count
+    edges = np.linspace(0, beams, sectors + 1).round().astype(int)
+    stamps, ranges = [], []
+    for lo, hi in itertools.pairwise(edges):
+        part = np.full_like(laser.ranges, np.nan)
+        part[:, lo:hi] = laser.ranges[:, lo:hi]
+        middle = 0.5 * (lo + hi - 1) - 0.5 * (beams - 1)  # beams from the scan's middle
+        stamps.append(laser.stamps + offset + middle * STEP_TIME)
+        ranges.append(part)
+    split = replace(laser, stamps=np.concatenate(stamps), ranges=np.concatenate(ranges))
+    return replace(session, lasers={"laser": split})
 
 
 def main() -> None:
@@ -37,15 +71,26 @@ def main() -> None:
                         help="folder holding exp1.dat and exp2.dat")  # fmt: skip
     parser.add_argument("--preset", default="default")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    parser.add_argument("--scan-offset", type=float, default=0.0, metavar="S",
+                        help="stamp each scan S seconds after its line's stamp")  # fmt: skip
+    parser.add_argument("--sectors", type=int, default=1, metavar="K",
+                        help="split each scan into K sectors timed by their beams")  # fmt: skip
     args = parser.parse_args()
+    if args.sectors < 1:
+        parser.error("--sectors must be 1 or more")
     if not args.data or not all((Path(args.data) / f"{n}.dat").is_file() for n in LOGS):
         parser.error("give the folder of exp1.dat and exp2.dat with --data")
     overrides = {k: yaml.safe_load(v) for k, _, v in (s.partition("=") for s in args.set)}
     config = load_robot_config(rover_config_path())
     settings = settings_for(args.preset, config, overrides)
+    if args.sectors > 1:  # the minima count scans: keep the same beams
+        settings = replace(settings, search_scans=settings.search_scans * args.sectors,
+                           refine_scans=settings.refine_scans * args.sectors)  # fmt: skip
+    print(f"scans stamped {args.scan_offset:+g} s from their lines, {args.sectors} sector(s)")
     results: dict[str, CalibrationResult] = {}
     for name in LOGS:
-        session = read_breezyslam(Path(args.data) / f"{name}.dat")
+        session = retimed(read_breezyslam(Path(args.data) / f"{name}.dat"), args.scan_offset,
+                          args.sectors)  # fmt: skip
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             t0 = time.perf_counter()
