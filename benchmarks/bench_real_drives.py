@@ -20,7 +20,7 @@ outside the wheel data's span are dropped by the calibration.
 The logs are not part of the project: give their folder with --data or
 FLOORCAL_BREEZYSLAM_DATA.
 Run: python benchmarks/bench_real_drives.py --data DIR [--preset default] [--set KEY=VALUE]
-     [--scan-offset S] [--sectors K]
+     [--scan-offset S] [--sectors K] [--config ROBOT.yaml]
 """
 
 from __future__ import annotations
@@ -70,6 +70,8 @@ def main() -> None:
     parser.add_argument("--data", default=os.environ.get("FLOORCAL_BREEZYSLAM_DATA"),
                         help="folder holding exp1.dat and exp2.dat")  # fmt: skip
     parser.add_argument("--preset", default="default")
+    parser.add_argument("--config", default=None, metavar="ROBOT.yaml",
+                        help="robot config (default: the shipped rover config)")  # fmt: skip
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     parser.add_argument("--scan-offset", type=float, default=0.0, metavar="S",
                         help="stamp each scan S seconds after its line's stamp")  # fmt: skip
@@ -81,7 +83,7 @@ def main() -> None:
     if not args.data or not all((Path(args.data) / f"{n}.dat").is_file() for n in LOGS):
         parser.error("give the folder of exp1.dat and exp2.dat with --data")
     overrides = {k: yaml.safe_load(v) for k, _, v in (s.partition("=") for s in args.set)}
-    config = load_robot_config(rover_config_path())
+    config = load_robot_config(args.config or rover_config_path())
     settings = settings_for(args.preset, config, overrides)
     if args.sectors > 1:  # the minima count scans: keep the same beams
         settings = replace(settings, search_scans=settings.search_scans * args.sectors,
