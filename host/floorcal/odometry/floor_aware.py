@@ -208,16 +208,12 @@ class FloorAwareOdometry:
         if np.isnan(self._position).any():  # after feed(): this sample is the new reference
             self._stamp, self._position = float(stamp), position
             return self._last
-        steps = self.feed(
+        self.feed(  # sets the state
             np.array([self._stamp, stamp]),
             (position - self._position)[None],
             np.array([self.floor_code], dtype=np.int64),
         )
         self._position = position
-        self._last = OdometryState(
-            float(stamp), steps.pose[0], steps.twist[0], steps.pose_covariance[0],
-            steps.twist_covariance[0], self.floor,
-        )  # fmt: skip
         return self._last
 
     @property
@@ -261,8 +257,13 @@ class FloorAwareOdometry:
         self._position = np.full(2, np.nan)  # update() sets it again
         pose_dev = poses[1:] - poses[0]
         twist_dev = twist[1:] - twist[0]
-        return Steps(stamps[1:], poses[0], twist[0], _outer_sum(pose_dev), _outer_sum(twist_dev),
-                     codes.copy())  # fmt: skip
+        steps = Steps(stamps[1:], poses[0], twist[0], _outer_sum(pose_dev),
+                      _outer_sum(twist_dev), codes.copy())  # fmt: skip
+        if k:
+            self._last = OdometryState(float(stamps[-1]), steps.pose[-1], steps.twist[-1],
+                                       steps.pose_covariance[-1], steps.twist_covariance[-1],
+                                       self.floors[int(codes[-1])])  # fmt: skip
+        return steps
 
     def _twist(self, stamps: np.ndarray, travel: np.ndarray, turn: np.ndarray) -> np.ndarray:
         """(P, K, 2) speed and turn rate over the intervals of the last velocity window
