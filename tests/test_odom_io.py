@@ -59,6 +59,13 @@ float64 x
 float64 y
 float64 z"""
 
+_STD_HEADER_DEPS = f"""{SEP}
+MSG: std_msgs/Header
+{_STD_HEADER}
+{SEP}
+MSG: builtin_interfaces/Time
+{_STD_TIME}"""
+
 STANDARD_ODOMETRY = f"""# This represents an estimate of a position and velocity in free space.
 # Includes the frame id of the pose parent.
 std_msgs/Header header
@@ -71,12 +78,7 @@ geometry_msgs/PoseWithCovariance pose
 
 # Estimated linear and angular velocity relative to child_frame_id.
 geometry_msgs/TwistWithCovariance twist
-{SEP}
-MSG: std_msgs/Header
-{_STD_HEADER}
-{SEP}
-MSG: builtin_interfaces/Time
-{_STD_TIME}
+{_STD_HEADER_DEPS}
 {SEP}
 MSG: geometry_msgs/PoseWithCovariance
 # This represents a pose in free space with uncertainty.
@@ -134,12 +136,7 @@ string child_frame_id
 
 # Translation and rotation in 3-dimensions of child_frame_id from header.frame_id.
 Transform transform
-{SEP}
-MSG: std_msgs/Header
-{_STD_HEADER}
-{SEP}
-MSG: builtin_interfaces/Time
-{_STD_TIME}
+{_STD_HEADER_DEPS}
 {SEP}
 MSG: geometry_msgs/Transform
 # This represents the transform between two coordinate frames in free space.

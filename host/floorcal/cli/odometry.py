@@ -140,6 +140,7 @@ def _summary(name: str, source: str, run: OdometryRun) -> str:
 def run(args: argparse.Namespace) -> int:
     from floorcal.log.mcap_io import read_session
     from floorcal.log.odom_io import write_with_odometry
+    from floorcal.log.schemas import COLOUR_SAMPLE, FLOOR_CLASS, JOINT_STATE
     from floorcal.odometry import FloorAwareOdometry, decision_lag, session_odometry
     from floorcal.odometry.floor_aware import OdometryError
 
@@ -156,7 +157,10 @@ def run(args: argparse.Namespace) -> int:
          (FloorAwareOdometry.nominal_of(path) if nominal else FloorAwareOdometry.from_file(path)))
         for name, path, nominal in wanted
     ]  # fmt: skip
-    session = read_session(log) if plot is not None else read_session(log, types=_ODOMETRY_TYPES)
+    # The wheels, the floor decisions and the colour samples (which time the decisions'
+    # lag); the lasers only for the picture's map.
+    needed = None if plot is not None else (JOINT_STATE, FLOOR_CLASS, COLOUR_SAMPLE)
+    session = read_session(log, types=needed)
     lag = decision_lag(session)
     lag_s = lag.seconds if args.lag is None else args.lag
     runs = [
@@ -215,5 +219,3 @@ def _draw(
     return plot
 
 
-_ODOMETRY_TYPES = ("sensor_msgs/msg/JointState", "floorcal_msgs/msg/FloorClass",
-                   "floorcal_msgs/msg/ColourSample")  # fmt: skip

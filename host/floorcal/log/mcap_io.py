@@ -8,12 +8,13 @@ Reading streams the raw records with ``mcap`` and decodes the known types with
 
 from __future__ import annotations
 
+import heapq
 import json
 import os
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from mcap.reader import make_reader
@@ -48,6 +49,7 @@ from floorcal.log.session import (
 )
 
 KNOWN_TYPES = (JOINT_STATE, LASER_SCAN, COLOUR_SAMPLE, FLOOR_CLASS)
+T = TypeVar("T")
 
 
 class LogError(FloorcalError):
@@ -152,7 +154,8 @@ def write_session(path: str | os.PathLike[str], session: Session) -> None:
                 name: writer.register_msgdef(name, SCHEMA_TEXT[name]) for name in KNOWN_TYPES
             }
             # Messages go out in time order across topics, as a recorder would write them.
-            for t, topic, type_name, msg in _merge_by_time(streams):
+            for t, i, msg in merge_by_time([messages for _, _, messages in streams]):
+                topic, type_name, _ = streams[i]
                 writer.write_message(topic, schemas[type_name], msg, log_time=round(t * 1e9))
             writer.add_metadata(SESSION_METADATA, _metadata_strings(session.info))
             if session.truth is not None:
@@ -162,18 +165,17 @@ def write_session(path: str | os.PathLike[str], session: Session) -> None:
         raise LogError(f"Could not write log {path}: {os_reason(err)}") from None
 
 
-def _merge_by_time(
-    streams: list[tuple[str, str, Iterator[tuple[float, dict[str, Any]]]]],
-) -> Iterator[tuple[float, str, str, dict[str, Any]]]:
-    import heapq
+def merge_by_time(streams: Sequence[Iterable[tuple[Any, T]]]) -> Iterator[tuple[Any, int, T]]:
+    """(time, stream index, item) of every stream's (time, item) pairs, in time order;
+    equal times keep stream order, then each stream's own order (the items are never
+    compared)."""
 
-    def tagged(i: int) -> Iterator[tuple[float, int, str, str, dict[str, Any]]]:
-        topic, type_name, messages = streams[i]
-        for t, msg in messages:
-            yield t, i, topic, type_name, msg
+    def tagged(i: int, stream: Iterable[tuple[Any, T]]) -> Iterator[tuple[Any, int, T]]:
+        for t, item in stream:
+            yield t, i, item
 
-    for t, _i, topic, type_name, msg in heapq.merge(*(tagged(i) for i in range(len(streams)))):
-        yield t, topic, type_name, msg
+    tagged_streams = [tagged(i, stream) for i, stream in enumerate(streams)]
+    yield from heapq.merge(*tagged_streams, key=lambda entry: (entry[0], entry[1]))
 
 
 # ---------------------------------------------------------------- reading
@@ -543,7 +545,11 @@ def copy_log(
             )
             for a in added
         ]
-        pending = _merge_added(new_channels, added)
+        # (log_time, channel id, data) of every added message, by log time.
+        pending = (
+            (log_time, new_channels[i], data)
+            for log_time, i, data in merge_by_time([a.messages for a in added])
+        )
         next_new = next(pending, None)
         for schema, channel, message in reader.iter_messages(log_time_order=True):
             if channel.topic in replaced:
@@ -573,20 +579,6 @@ def copy_log(
         for a in reader.iter_attachments():
             writer.add_attachment(a.create_time, a.log_time, a.name, a.media_type, a.data)
         writer.finish()
-
-
-def _merge_added(
-    channels: list[int], added: Sequence[AddedTopic]
-) -> Iterator[tuple[int, int, bytes]]:
-    """(log_time, channel id, data) of every added message, by log time (stable)."""
-    import heapq
-
-    def tagged(i: int) -> Iterator[tuple[int, int, int, bytes]]:
-        for log_time, data in added[i].messages:
-            yield log_time, i, channels[i], data
-
-    for log_time, _i, channel, data in heapq.merge(*(tagged(i) for i in range(len(added)))):
-        yield log_time, channel, data
 
 
 def rewrite_floor_class(

@@ -18,7 +18,6 @@ floorcal writes (docs/log_format.md).
 
 from __future__ import annotations
 
-import heapq
 import math
 import os
 from collections.abc import Callable, Collection, Iterator, Sequence
@@ -40,6 +39,7 @@ from floorcal.log.mcap_io import (
     _open,
     _stamp,
     copy_log,
+    merge_by_time,
 )
 from floorcal.log.schemas import (
     ODOM_TOPIC,
@@ -254,15 +254,6 @@ def _tf_stream(dest: Path, track: OdometryTrack) -> Iterator[tuple[int, bytes]]:
         yield _ns(t), _encoded(dest, TF_MESSAGE, TF_TOPIC, msg)
 
 
-def _merged(streams: list[Iterator[tuple[int, bytes]]]) -> Iterator[tuple[int, bytes]]:
-    def tagged(i: int) -> Iterator[tuple[int, int, bytes]]:
-        for log_time, data in streams[i]:
-            yield log_time, i, data
-
-    for log_time, _i, data in heapq.merge(*(tagged(i) for i in range(len(streams)))):
-        yield log_time, data
-
-
 def written_topics(
     tracks: Sequence[OdometryTrack],
     static_transforms: Sequence[Transform] = (),
@@ -362,9 +353,8 @@ def write_with_odometry(
     ]
     tf_streams = [_tf_stream(dest, t) for t in tracks if t.topic in tf_topics]
     if tf_streams:
-        added.append(
-            AddedTopic(TF_TOPIC, TF_MESSAGE, ODOMETRY_SCHEMA_TEXT[TF_MESSAGE], _merged(tf_streams))
-        )
+        tf = ((t, data) for t, _, data in merge_by_time(tf_streams))
+        added.append(AddedTopic(TF_TOPIC, TF_MESSAGE, ODOMETRY_SCHEMA_TEXT[TF_MESSAGE], tf))
     if static_transforms:
         firsts = [_ns(np.min(t.stamps)) for t in tracks if len(t)]
         if first_src is not None:
