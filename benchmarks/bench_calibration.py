@@ -40,6 +40,7 @@ RUNS = {
     "default": ("default", {}),
     "paper": ("paper", {}),
     "paper+rays": ("paper", {"projection": "rays"}),
+    "thinness": ("default", {"objective": "thinness"}),  # the objective for long drives
 }
 
 

@@ -201,11 +201,14 @@ def test_convert_command_bad_input_is_one_line(
 
 @pytest.fixture(scope="module")
 def calibrated(real: dict[str, Session]) -> dict[str, CalibrationResult]:
-    """Both logs calibrated with the rover config, the paper preset on a small budget."""
+    """Both logs calibrated with the rover config, the paper preset on a small budget
+    (with I(m) as its objective: the rover config asks for thinness)."""
     config = load_robot_config(rover_config_path())
     assert set(config.lasers) == {"laser"} and not config.floors
+    assert config.calibration == {"objective": "thinness"}
     # Every 20th scan and 10 generations: a few seconds, still a clear gain over nominal.
-    overrides = {"scan_step": 20, "generations": 10, "swarm_size": 40, "seed": 0}
+    overrides = {"scan_step": 20, "generations": 10, "swarm_size": 40, "seed": 0,
+                 "objective": "map_information"}  # fmt: skip
     settings = settings_for("paper", config, overrides)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # e.g. observability notes; not under test here

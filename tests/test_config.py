@@ -176,7 +176,7 @@ def test_typo_in_odometry_is_named_with_the_key_meant(tmp_path: Path) -> None:
         (GOOD_ODOMETRY + GOOD_LASERS.replace("yaw:", "yew:"),
          "unknown key 'lasers.laser1.yew' (did you mean 'yaw'?)"),
         (GOOD_ODOMETRY + GOOD_LASERS.replace("}", ", z: [0, 0]}"),
-         "unknown key 'lasers.laser1.z' (valid: x, y, yaw)"),
+         "unknown key 'lasers.laser1.z' (valid: time_offset, x, y, yaw)"),
         (GOOD_ODOMETRY + GOOD_LASERS + "calibration: {scan_stp: 20}\n",
          "unknown key 'calibration.scan_stp' (did you mean 'scan_step'?)"),
         (GOOD_ODOMETRY + "  wheel_base: [0.3, 0.4]\n" + GOOD_LASERS,

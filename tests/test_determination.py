@@ -120,7 +120,8 @@ def test_block_jackknife_is_the_delete_a_group_formula(drive: Session) -> None:
     t = np.random.default_rng(3).uniform(0.4, 0.6, (5, problem.space.size))
     seen: list[int] = []
 
-    def known(space, objective, u0, evaluations, seed, stage, restart, tally, sigma=None):
+    def known(space, objective, u0, evaluations, seed, stage, restart, tally, sigma=None,
+              shape=None):  # fmt: skip
         k = len(seen)
         seen.append(len(objective.problem.scans))
         return StageResult(t[k], 0.0, evaluations, [])

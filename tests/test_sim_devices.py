@@ -282,9 +282,12 @@ def test_record_with_params_writes_live_odometry(
     assert main(["record", "--session", str(session_path), "--out", str(out),
                  "--duration", "5", "--params", str(params)]) == 0  # fmt: skip
     counts = {t.topic: t.count for t in describe(out)[0]}
-    assert counts["/odom"] == counts["/wheels"] == counts["/tf"] and counts["/tf_static"] == 1
     log = read_session(out)
     live = read_odometry(out)
     offline = session_odometry(log, FloorAwareOdometry.from_file(params), 0.0).track
+    # One /odom per wheel reading, less any whose stamp repeats the one before (a loaded
+    # machine can stamp two readings alike): as many as the offline odometry has rows.
+    assert counts["/odom"] == counts["/tf"] == len(offline.stamps) and counts["/tf_static"] == 1
+    assert counts["/wheels"] - counts["/odom"] == int(np.sum(np.diff(log.wheels.stamps) <= 0))
     np.testing.assert_allclose(live.pose, offline.pose, atol=2e-3)
     assert np.hypot(*np.diff(live.pose[:, :2], axis=0).T).sum() > 0.1  # it moved

@@ -25,6 +25,7 @@ from floorcal.yaml_file import first_unknown, read_yaml, suggestion
 SECTIONS = ("odometry", "floors", "lasers", "nominal", "calibration")
 WHEEL_KEYS = ("left_radius", "right_radius", "inv_separation")
 LASER_KEYS = ("x", "y", "yaw")
+LASER_OPTIONAL_KEYS = ("time_offset",)  # s; absent: 0, not calibrated
 
 
 class ConfigError(FloorcalError):
@@ -64,6 +65,21 @@ class RobotConfig:
         bounds = self.lasers[laser]
         return tuple(given.get(k, 0.5 * sum(bounds[k])) for k in LASER_KEYS)
 
+    def time_offset_bounds(self, laser: str) -> Bounds:
+        """Bounds of ``laser``'s time offset (s); (0, 0) when the config gives none."""
+        return self.lasers[laser].get("time_offset", (0.0, 0.0))
+
+    def nominal_time_offset(self, laser: str) -> float:
+        """Nominal time offset of ``laser``: given, else 0 (the stamps as they are) if its
+        bounds hold 0, else the middle of its bounds."""
+        given = self.nominal.get("lasers", {}).get(laser, {})
+        lo, hi = self.time_offset_bounds(laser)
+        return given.get("time_offset", 0.0 if lo <= 0.0 <= hi else 0.5 * (lo + hi))
+
+
+OBJECTIVES = ("map_information", "crispness", "thinness")
+"""What the optimiser can maximise (docs/calibration.md compares them)."""
+
 
 @dataclass(frozen=True)
 class CalibrationSettings:
@@ -75,8 +91,9 @@ class CalibrationSettings:
     median_window: int = 3  # beams, odd; 1 = off
     segment_jump: float = 0.1  # m; neighbouring beams further apart start a new segment
     virtual_beams: int = 1024  # beams over 360 degrees of the virtual scan
-    objective: str = "map_information"  # or "crispness" (floorcal.calib.crispness)
+    objective: str = "map_information"  # or "crispness", "thinness" (floorcal.calib.*)
     crisp_resolution: float = 0.01  # m, cell of the crispness splat grid
+    thin_resolution: float = 0.2  # m, cell of the thinness moment grid (one wall's line each)
     window_turn: float = 0.0  # rad of turning per window of the crispness; 0 = whole drive
     swarm_size: int = 40
     informants: int = 3
@@ -129,10 +146,13 @@ class CalibrationSettings:
             raise bad("segment_jump", "must be positive")
         if self.projection not in ("virtual", "rays"):
             raise bad("projection", f"= {self.projection!r} must be 'virtual' or 'rays'")
-        if self.objective not in ("map_information", "crispness"):
-            raise bad("objective", f"= {self.objective!r} must be 'map_information' or 'crispness'")
+        if self.objective not in OBJECTIVES:
+            raise bad("objective", f"= {self.objective!r} must be one of "
+                      + ", ".join(map(repr, OBJECTIVES)))  # fmt: skip
         if not (math.isfinite(self.crisp_resolution) and 0.001 <= self.crisp_resolution <= 0.1):
             raise bad("crisp_resolution", "must be between 0.001 and 0.1 m")
+        if not (math.isfinite(self.thin_resolution) and 0.02 <= self.thin_resolution <= 1.0):
+            raise bad("thin_resolution", "must be between 0.02 and 1 m")
         if self.search_scans < 0 or self.refine_scans < 0:
             raise bad("search_scans", "and refine_scans must be 0 (no minimum) or more")
         if self.refine_evaluations < 0 or self.spread_evaluations < 0 or self.scan_offset < 0:
@@ -236,13 +256,13 @@ def parse_robot_config(data: Any, where: str) -> RobotConfig:
         raise ConfigError(f"Could not use config {where}: no lasers given")
     for name, pose in laser_raw.items():
         pose = _mapping(where, f"lasers.{name}", pose)
-        _known_keys(where, pose, LASER_KEYS, f"lasers.{name}")
+        _known_keys(where, pose, LASER_KEYS + LASER_OPTIONAL_KEYS, f"lasers.{name}")
         missing = [k for k in LASER_KEYS if k not in pose]
         if missing:
             raise ConfigError(
                 f"Could not use config {where}: lasers.{name} lacks {', '.join(missing)}"
             )
-        lasers[str(name)] = {k: _bounds(where, f"lasers.{name}.{k}", pose[k]) for k in LASER_KEYS}
+        lasers[str(name)] = {k: _bounds(where, f"lasers.{name}.{k}", v) for k, v in pose.items()}
     calibration = _mapping(where, "calibration", data.get("calibration"))
     _known_keys(where, calibration, SETTING_NAMES, "calibration")
     nominal = _nominal(where, _mapping(where, "nominal", data.get("nominal")))
@@ -266,7 +286,7 @@ def _nominal(where: str, data: dict[str, Any]) -> dict[str, dict[str, Any]]:
         "floors": {},
         "lasers": {},
     }
-    for section, keys in (("floors", WHEEL_KEYS), ("lasers", LASER_KEYS)):
+    for section, keys in (("floors", WHEEL_KEYS), ("lasers", LASER_KEYS + LASER_OPTIONAL_KEYS)):
         for name, entry in _mapping(where, f"nominal.{section}", data.get(section)).items():
             entry = _mapping(where, f"nominal.{section}.{name}", entry)
             _known_keys(where, entry, keys, f"nominal.{section}.{name}")

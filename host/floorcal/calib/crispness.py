@@ -16,13 +16,12 @@ candidate of a batch is evaluated on its own thread with its own grid.
 
 from __future__ import annotations
 
-import math
 from typing import TYPE_CHECKING
 
 import numba as nb
 import numpy as np
 
-from floorcal.calib.geometry import ScanGeometry, beam_end, laser_frame, scan_poses
+from floorcal.calib.geometry import WindowedSplat, scan_end_in_cells, scan_poses
 
 if TYPE_CHECKING:
     from floorcal.calib.problem import Problem
@@ -30,14 +29,14 @@ if TYPE_CHECKING:
 
 @nb.njit(cache=True)
 def _crispness_one(
-    wheel, laser, dphi, floor_of_interval, wanted, ia, ib, frac,
+    wheel, laser, pose,
     scan_laser, offsets, ranges, cos_a, sin_a, window_start, window_end,
     grid, cell, wx, wy, width, height, x0, y0, inv_h,
 ) -> float:  # fmt: skip
     """Crispness of one parameter vector (its wheel and laser rows), summed over the
     windows of scans ``window_start[w]:window_end[w]``; ``grid`` must be zero and is
     left zero."""
-    poses = scan_poses(wheel, dphi, floor_of_interval, wanted, ia, ib, frac)
+    poses = scan_poses(wheel, laser, pose)
     acc = 0.0
     total = 0
     for w in range(window_start.shape[0]):
@@ -58,20 +57,11 @@ def _splat_window(
     weights; the number of points that landed."""
     count = 0
     for s in range(first, stop):
-        j = scan_laser[s]
-        ox, oy, c, sn = laser_frame(poses[s, 0], poses[s, 1], poses[s, 2],
-                                    laser[j, 0], laser[j, 1], laser[j, 2])  # fmt: skip
         for b in range(offsets[s], offsets[s + 1]):
-            ex, ey = beam_end(ox, oy, c, sn, ranges[b], cos_a[b], sin_a[b])
-            fx = (ex - x0) * inv_h
-            fy = (ey - y0) * inv_h
-            if not (0.0 <= fx < width - 1 and 0.0 <= fy < height - 1):
+            k, ax, ay = scan_end_in_cells(poses, laser, scan_laser, s, b, ranges, cos_a, sin_a,
+                                          width, height, x0, y0, inv_h)  # fmt: skip
+            if k < 0:
                 continue
-            ix = int(fx)
-            iy = int(fy)
-            ax = fx - ix
-            ay = fy - iy
-            k = iy * width + ix
             grid[k] += (1.0 - ax) * (1.0 - ay)
             grid[k + 1] += ax * (1.0 - ay)
             grid[k + width] += (1.0 - ax) * ay
@@ -106,7 +96,7 @@ def _self_density(grid, cell, wx, wy, count, width) -> float:
 
 @nb.njit(cache=True, parallel=True)
 def _crispness_batch(
-    wheels, lasers, dphi, floor_of_interval, wanted, ia, ib, frac,
+    wheels, lasers, pose,
     scan_laser, offsets, ranges, cos_a, sin_a, window_start, window_end,
     grids, cells, wxs, wys, width, height, x0, y0, inv_h, out,
 ) -> None:  # fmt: skip
@@ -114,25 +104,20 @@ def _crispness_batch(
     for t in nb.prange(n_threads):
         for m in range(t, wheels.shape[0], n_threads):
             out[m] = _crispness_one(
-                wheels[m], lasers[m], dphi, floor_of_interval, wanted, ia, ib, frac,
+                wheels[m], lasers[m], pose,
                 scan_laser, offsets, ranges, cos_a, sin_a, window_start, window_end,
                 grids[t], cells[t], wxs[t], wys[t], width, height, x0, y0, inv_h,
             )  # fmt: skip
 
 
-class CrispnessObjective(ScanGeometry):
+class CrispnessObjective(WindowedSplat):
     """``objective(X) -> crispness`` of every row of X (higher is crisper)."""
 
     def __init__(
         self, problem: Problem, threads: int = 0, resolution: float | None = None
     ) -> None:
-        super().__init__(problem, threads)
-        self.resolution = resolution or problem.settings.crisp_resolution
-        spec = problem.grid
-        self._width = int(math.ceil(spec.width * spec.resolution / self.resolution)) + 2
-        self._height = int(math.ceil(spec.height * spec.resolution / self.resolution)) + 2
+        super().__init__(problem, threads, resolution or problem.settings.crisp_resolution)
         self._grids = np.zeros((self.threads, self._width * self._height), dtype=np.float32)
-        self._window_start, self._window_end = problem.windows(problem.settings.window_turn)
         n = problem.scans.ranges.size
         self._cells = np.empty((self.threads, n), dtype=np.int64)
         self._wx = np.empty((self.threads, n), dtype=np.float32)
@@ -141,14 +126,7 @@ class CrispnessObjective(ScanGeometry):
     def __call__(self, xs: np.ndarray) -> np.ndarray:
         xs = np.atleast_2d(xs)
         out = np.empty(xs.shape[0])
-        p = self.problem
-        sc = p.scans
-        _crispness_batch(
-            *self.rows(xs), *self.pose_args(), sc.laser, sc.offsets, sc.ranges, sc.cos_a, sc.sin_a,
-            self._window_start, self._window_end,
-            self._grids, self._cells, self._wx, self._wy, self._width, self._height,
-            p.grid.x0, p.grid.y0,
-            1.0 / self.resolution, out,
-        )  # fmt: skip
+        _crispness_batch(*self.rows(xs), self.pose_args(), *self.beam_args(), self._grids,
+                         self._cells, self._wx, self._wy, *self.grid_args(), out)  # fmt: skip
         self.evaluations += xs.shape[0]
         return out

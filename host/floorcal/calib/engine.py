@@ -26,15 +26,21 @@ from floorcal.calib.crispness import CrispnessObjective
 from floorcal.calib.objective import MapObjective
 from floorcal.calib.observability import summarise_motion
 from floorcal.calib.odometry import integrate
-from floorcal.calib.params import Calibration, ParamsError
+from floorcal.calib.params import TIME_OFFSET, Calibration, ParamsError
 from floorcal.calib.problem import AT_BOUND_FRACTION, ParameterSpace, Problem, build_problem
 from floorcal.calib.spso import SPSO2011, GenerationStats
+from floorcal.calib.thinness import ThinnessObjective
 from floorcal.log.session import Session
 
-Objective = MapObjective | CrispnessObjective
+Objective = MapObjective | CrispnessObjective | ThinnessObjective
 
 # The jackknife's refinements start at the optimum and move by about the standard error:
-# a smaller first step than the refinement's lets them converge within their budget.
+# a smaller first step than the refinement's lets them converge within their budget. They
+# start with the shape (not the size) of the refinement's last search distribution, never
+# narrower than the isotropic step: on a long drive the optimum lies in a long valley
+# (laser x against the time offset, laser y), along which an isotropic step of this size
+# does not get far in 600 evaluations; a shape narrower than it across the valley left
+# some of them where they started.
 SPREAD_SIGMA = 0.25
 
 
@@ -74,6 +80,7 @@ class StageResult:
     value: float  # objective value at u
     evaluations: int
     trace: list[TracePoint]
+    shape: np.ndarray | None = None  # CMA-ES: its last search covariance, unit cube
 
 
 @dataclass
@@ -148,6 +155,9 @@ class CalibrationResult:
             floors[f] = entry
         rows = zip(space.lasers, space.laser_params(self.spread), strict=True)
         lasers = {j: dict(zip(LASER_KEYS, map(float, row), strict=True)) for j, row in rows}
+        times = space.time_offsets(self.spread)
+        for j in space.timed:
+            lasers[j][TIME_OFFSET] = float(times[space.lasers.index(j)])
         return {"floors": floors, "lasers": lasers}
 
 
@@ -269,6 +279,8 @@ class Calibrator:
     def _objective(self, problem: Problem) -> Objective:
         if self.settings.objective == "crispness":
             return CrispnessObjective(problem, threads=self.settings.threads)
+        if self.settings.objective == "thinness":
+            return ThinnessObjective(problem, threads=self.settings.threads)
         return MapObjective(problem, threads=self.settings.threads)
 
     def _planned_evaluations(self, size: int) -> int:
@@ -427,14 +439,27 @@ class Calibrator:
     def _refine(
         self, space: ParameterSpace, objective: Objective, u0: np.ndarray, evaluations: int,
         seed: int, stage: str, restart: int, tally: _Tally, sigma: float | None = None,
+        shape: np.ndarray | None = None,
     ) -> StageResult:  # fmt: skip
         """CMA-ES from ``u0`` in the unit cube: whole populations (each evaluated as one
-        batch) while they fit in ``evaluations`` and pycma's stopping rules allow."""
+        batch) while they fit in ``evaluations`` and pycma's stopping rules allow.
+
+        With ``shape`` (a covariance of determinant 1, e.g. an earlier run's last) the
+        search starts with that covariance: CMA-ES works on ``z`` with ``u = u0 + A z``
+        (``A A^T = shape``), points outside the cube evaluated at their nearest point
+        inside it. Its result has the run's last covariance as its ``shape``.
+        """
         import cma  # 1 s of imports (scipy.stats, pyplot): only when a calibration refines
 
         rng = np.random.default_rng(seed)
+        start = np.clip(u0, 0.0, 1.0)
+        mix = _square_root(shape) if shape is not None else None
+
+        def to_unit(z: np.ndarray) -> np.ndarray:
+            return z if mix is None else np.clip(start + z @ mix.T, 0.0, 1.0)
+
         options = {
-            "bounds": [0.0, 1.0],
+            "bounds": [0.0, 1.0] if mix is None else [None, None],
             # Samples from a generator of the run's own: with cma's "seed" option it would
             # reseed numpy's global generator (and take seed 0 for "from the clock").
             "seed": np.nan,
@@ -443,17 +468,19 @@ class Calibrator:
             "verb_disp": 0,
             "verb_log": 0,  # no outcmaes/ files
         }
-        es = cma.CMAEvolutionStrategy(u0, sigma or self.settings.refine_sigma, options)
+        z0 = u0 if mix is None else np.zeros_like(start)
+        es = cma.CMAEvolutionStrategy(z0, sigma or self.settings.refine_sigma, options)
         steps = max(1, evaluations // es.popsize)
         base = tally.done
         used = 0
-        best_u, best = np.clip(u0, 0.0, 1.0), -math.inf
+        best_u, best = start, -math.inf
         trace: list[TracePoint] = []
         while used + es.popsize <= evaluations and not es.stop():
-            candidates = np.array(es.ask())
+            samples = np.array(es.ask())
+            candidates = to_unit(samples)
             values = np.asarray(objective(space.from_unit(candidates)), dtype=np.float64)
             values = np.where(np.isnan(values), -np.inf, values)
-            es.tell(list(candidates), list(-values))  # cma minimises
+            es.tell(list(samples), list(-values))  # cma minimises
             used += len(candidates)
             k = int(np.argmax(values))
             if values[k] > best:
@@ -463,7 +490,7 @@ class Calibrator:
             trace.append(TracePoint(stage, best, mean, base + used, space.from_unit(best_u)))
             tally.report(stage, restart, len(trace), steps, best, mean, base + used)
         tally.done += used
-        return StageResult(best_u, best, used, trace)
+        return StageResult(best_u, best, used, trace, _last_shape(es, mix))
 
     def _spread(
         self, problem: Problem, runs: list[Run], x: np.ndarray, tally: _Tally
@@ -476,13 +503,18 @@ class Calibrator:
         if s.restarts > 1:
             return np.array([space.from_unit(run.result.u) for run in runs]).std(axis=0, ddof=1)
         if s.jackknife:
-            return self._block_spread(problem, space.to_unit(x), tally)
+            refined = runs[0].refinement
+            shape = refined.shape if refined is not None else None
+            return self._block_spread(problem, space.to_unit(x), tally, shape)
         # One swarm, no refinement: the spread of its personal bests (how flat the peak is).
         return space.from_unit(runs[0].personal_bests).std(axis=0, ddof=1)
 
-    def _block_spread(self, problem: Problem, u: np.ndarray, tally: _Tally) -> np.ndarray:
+    def _block_spread(
+        self, problem: Problem, u: np.ndarray, tally: _Tally, shape: np.ndarray | None = None
+    ) -> np.ndarray:
         """Delete-a-block jackknife over time: the refinement repeated from ``u`` with each
-        of ``spread_blocks`` consecutive stretches of the drive left out in turn.
+        of ``spread_blocks`` consecutive stretches of the drive left out in turn, each
+        starting with the shape of ``shape`` (the refinement's last search covariance).
 
         Blocks of the drive, unlike interleaved scans, each carry their own wheel slip
         and drift, so the spread of the K leave-one-out estimates t_k measures how much
@@ -491,12 +523,13 @@ class Calibrator:
         """
         s = self.settings
         space = problem.space
+        start = None if shape is None else widened(shape)
         estimates = []
         for k, block in enumerate(problem.time_blocks(s.spread_blocks)):
             rest = problem.leave_out(block)
             result = self._refine(space, self._objective(rest), u, s.spread_evaluations,
                                   s.seed + 1000 + k, "spread", 0, tally,
-                                  s.refine_sigma * SPREAD_SIGMA)  # fmt: skip
+                                  s.refine_sigma * SPREAD_SIGMA, start)  # fmt: skip
             estimates.append(space.from_unit(result.u))
         t = np.array(estimates)
         blocks = len(t)
@@ -533,6 +566,39 @@ class Calibrator:
         return history
 
 
+def _last_shape(es: Any, mix: np.ndarray | None) -> np.ndarray | None:
+    """The search distribution's covariance CMA-ES ended with (sigma^2 C), in the unit
+    cube (``None`` if it is not positive definite)."""
+    cov = es.sigma**2 * np.asarray(es.sm.covariance_matrix, dtype=np.float64)
+    if mix is not None:
+        cov = mix @ cov @ mix.T
+    sign, logdet = np.linalg.slogdet(cov)
+    return cov if sign > 0 and np.isfinite(logdet) else None
+
+
+def _square_root(cov: np.ndarray, condition: float = 1e8) -> np.ndarray:
+    """The Cholesky factor A of ``cov`` (A A^T = cov); a covariance more ill-conditioned
+    than ``condition`` first gets its eigenvalues raised to 1/``condition`` of the
+    largest (a nearly singular one would leave some directions unreachable)."""
+    values, vectors = np.linalg.eigh(0.5 * (cov + cov.T))
+    if values.min() < values.max() / condition:
+        values = np.maximum(values, values.max() / condition)
+        cov = (vectors * values) @ vectors.T
+    return np.linalg.cholesky(cov)
+
+
+def widened(cov: np.ndarray) -> np.ndarray:
+    """``cov``'s shape (scaled to determinant 1) with every variance below 1 raised to 1:
+    as long as ``cov`` along its long axes, never narrower than the unit sphere."""
+    values, vectors = np.linalg.eigh(unit_determinant(0.5 * (cov + cov.T)))
+    return (vectors * np.maximum(values, 1.0)) @ vectors.T
+
+
+def unit_determinant(cov: np.ndarray) -> np.ndarray:
+    """``cov`` scaled to determinant 1: its shape, without its size."""
+    return cov / math.exp(np.linalg.slogdet(cov)[1] / len(cov))
+
+
 def _fixed_config(calibration: Calibration) -> RobotConfig:
     """A robot config whose bounds are the point ``calibration``."""
     if not calibration.floors or not calibration.lasers:
@@ -540,8 +606,8 @@ def _fixed_config(calibration: Calibration) -> RobotConfig:
                           "needs at least one floor and one laser")  # fmt: skip
     floors = {f: {k: (v, v) for k, v in zip(WHEEL_KEYS, w.values(), strict=True)}
               for f, w in calibration.floors.items()}  # fmt: skip
-    lasers = {j: {k: (v, v) for k, v in zip(LASER_KEYS, p.values(), strict=True)}
-              for j, p in calibration.lasers.items()}  # fmt: skip
+    lasers = {j: {k: (v, v) for k, v in p.to_dict().items()}
+              for j, p in calibration.lasers.items()}  # the time offset too, when it has one
     return RobotConfig(next(iter(floors.values())), floors, lasers, {}, calibration.source)
 
 

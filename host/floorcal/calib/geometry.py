@@ -48,16 +48,60 @@ def beam_end(
     return ox + r * (c * cos_a - s * sin_a), oy + r * (s * cos_a + c * sin_a)
 
 
+@nb.njit(cache=True, inline="always")
+def scan_end_in_cells(
+    poses, laser, scan_laser, s, b, ranges, cos_a, sin_a, width, height, x0, y0, inv_h
+) -> tuple[int, float, float]:
+    """Beam ``b`` of scan ``s`` in a splat grid (``width`` x ``height`` cells of 1/``inv_h``
+    m from (x0, y0)): the cell k at the lower left of its end point and the point's
+    fractions (ax, ay) across it; k = -1 when the point or a neighbour cell is off the grid."""
+    j = scan_laser[s]
+    ox, oy, c, sn = laser_frame(poses[s, 0], poses[s, 1], poses[s, 2],
+                                laser[j, 0], laser[j, 1], laser[j, 2])  # fmt: skip
+    ex, ey = beam_end(ox, oy, c, sn, ranges[b], cos_a[b], sin_a[b])
+    fx = (ex - x0) * inv_h
+    fy = (ey - y0) * inv_h
+    if not (0.0 <= fx < width - 1 and 0.0 <= fy < height - 1):
+        return -1, 0.0, 0.0
+    ix = int(fx)
+    iy = int(fy)
+    return iy * width + ix, fx - ix, fy - iy
+
+
 @nb.njit(cache=True)
-def scan_poses(wheel, dphi, floor_of_interval, wanted, ia, ib, frac):
-    """Robot pose (x, y, th) at every scan, (S, 3), for the wheel rows ``wheel`` (F, 3)."""
-    at = np.empty((wanted.shape[0], 3))
-    integrate_at(dphi, floor_of_interval, wheel, wanted, at)
+def scan_poses(wheel, laser, pose):
+    """Robot pose (x, y, th) at every scan, (S, 3), for the wheel rows ``wheel`` (F, 3)
+    and laser rows ``laser`` (L, 4): a laser's scans are placed at their stamps plus its
+    time offset ``laser[j, 3]``.
+
+    ``pose`` is :meth:`ScanGeometry.pose_args`. Without time offsets the odometry is
+    integrated only at the wheel samples around the scans (``wanted``, looked up by
+    ``ia``, ``ib``, ``frac``); with them, at every sample, and each scan's interval is
+    found at its shifted time (held at the first or last sample outside the wheel data).
+    """
+    dphi, floor_of_interval, wanted, ia, ib, frac, wheel_t, stamp, scan_laser = pose
+    shifted = False
+    for j in range(laser.shape[0]):
+        if laser[j, 3] != 0.0:
+            shifted = True
     poses = np.empty((ia.shape[0], 3))
+    if not shifted:
+        at = np.empty((wanted.shape[0], 3))
+        integrate_at(dphi, floor_of_interval, wheel, wanted, at)
+        for s in range(ia.shape[0]):
+            f = frac[s]
+            for d in range(3):
+                poses[s, d] = at[ia[s], d] + f * (at[ib[s], d] - at[ia[s], d])
+        return poses
+    n = wheel_t.shape[0]
+    at = np.empty((n, 3))
+    integrate_at(dphi, floor_of_interval, wheel, np.arange(n), at)
     for s in range(ia.shape[0]):
-        f = frac[s]
+        t = stamp[s] + laser[scan_laser[s], 3]
+        i = min(max(np.searchsorted(wheel_t, t, side="right") - 1, 0), n - 2)
+        f = min(max((t - wheel_t[i]) / (wheel_t[i + 1] - wheel_t[i]), 0.0), 1.0)
         for d in range(3):
-            poses[s, d] = at[ia[s], d] + f * (at[ib[s], d] - at[ia[s], d])
+            poses[s, d] = at[i, d] + f * (at[i + 1, d] - at[i, d])
     return poses
 
 
@@ -75,18 +119,47 @@ class ScanGeometry:
         self.evaluations = 0
 
     def rows(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The wheel rows (..., F, 3) and laser rows (..., L, 3) of ``x`` (D,) or (n, D)."""
+        """The wheel rows (..., F, 3) and laser rows (..., L, 4) of ``x`` (D,) or (n, D):
+        (Rl, Rr, l) and (x, y, yaw, time offset)."""
         space = self.problem.space
         return (
             np.ascontiguousarray(space.wheel_params(x), dtype=np.float64),
-            np.ascontiguousarray(space.laser_params(x), dtype=np.float64),
+            np.ascontiguousarray(space.laser_rows(x), dtype=np.float64),
         )
 
     def pose_args(self) -> tuple:
-        """What every compiled kernel takes after the wheel rows to place the scans."""
+        """What every compiled kernel takes after the wheel and laser rows to place the
+        scans (one tuple: :func:`scan_poses` unpacks it)."""
         p = self.problem
-        return p.dphi, self._floor, self._wanted, self._ia, self._ib, p.scans.frac
+        sc = p.scans
+        return (p.dphi, self._floor, self._wanted, self._ia, self._ib, sc.frac,
+                p.wheel_stamps, sc.stamp, sc.laser)  # fmt: skip
 
     def scan_poses(self, x: np.ndarray) -> np.ndarray:
         """Robot pose (x, y, th) at every selected scan, shape (S, 3)."""
-        return scan_poses(self.rows(x)[0], *self.pose_args())
+        return scan_poses(*self.rows(x), self.pose_args())
+
+
+class WindowedSplat(ScanGeometry):
+    """Base of the objectives that splat the beams' end points into a grid of their own
+    (``resolution`` m cells over the occupancy grid's area), window by window of the drive
+    (``window_turn``): the grid's size and the arguments their kernels share."""
+
+    def __init__(self, problem: Problem, threads: int, resolution: float) -> None:
+        super().__init__(problem, threads)
+        self.resolution = resolution
+        spec = problem.grid
+        self._width = int(math.ceil(spec.width * spec.resolution / resolution)) + 2
+        self._height = int(math.ceil(spec.height * spec.resolution / resolution)) + 2
+        self._window_start, self._window_end = problem.windows(problem.settings.window_turn)
+
+    def beam_args(self) -> tuple:
+        """The scans' beams and the windows: what the kernels take after the pose."""
+        sc = self.problem.scans
+        return (sc.laser, sc.offsets, sc.ranges, sc.cos_a, sc.sin_a, self._window_start,
+                self._window_end)  # fmt: skip
+
+    def grid_args(self) -> tuple:
+        """Width, height (cells), origin (m) and cells per metre of the splat grid."""
+        g = self.problem.grid
+        return self._width, self._height, g.x0, g.y0, 1.0 / self.resolution

@@ -122,11 +122,11 @@ def _touch(box, t, fx, fy, width, height) -> None:
 
 @nb.njit(cache=True, parallel=True)
 def _build_rays(
-    wheel, laser, dphi, floor_of_interval, wanted, ia, ib, frac,
+    wheel, laser, pose,
     scan_laser, offsets, ranges, cos_a, sin_a,
     grids, box, width, height, x0, y0, inv_res,
 ):  # fmt: skip
-    poses = scan_poses(wheel, dphi, floor_of_interval, wanted, ia, ib, frac)
+    poses = scan_poses(wheel, laser, pose)
     _clear_boxes(box, width, height)
     for s in nb.prange(scan_laser.shape[0]):
         t = nb.get_thread_id()
@@ -240,12 +240,12 @@ def _fill_virtual(vr, poses, laser, scan_laser, offsets, ranges, cos_a, sin_a, s
 
 @nb.njit(cache=True, parallel=True)
 def _build_virtual(
-    wheel, laser, dphi, floor_of_interval, wanted, ia, ib, frac,
+    wheel, laser, pose,
     scan_laser, offsets, ranges, cos_a, sin_a, segment,
     group_offsets, group_scans, virtual_cos, virtual_sin,
     grids, box, width, height, x0, y0, inv_res,
 ):  # fmt: skip
-    poses = scan_poses(wheel, dphi, floor_of_interval, wanted, ia, ib, frac)
+    poses = scan_poses(wheel, laser, pose)
     n_virtual = virtual_cos.shape[0]
     tables = np.empty((grids.shape[0], n_virtual))
     _clear_boxes(box, width, height)
@@ -278,11 +278,11 @@ def _build_virtual(
 
 @nb.njit(cache=True)
 def _virtual_tables(
-    wheel, laser, dphi, floor_of_interval, wanted, ia, ib, frac,
+    wheel, laser, pose,
     scan_laser, offsets, ranges, cos_a, sin_a, segment, group_offsets, group_scans, out,
 ):  # fmt: skip
     """Every group's virtual scan into ``out`` (groups, virtual beams), as traced."""
-    poses = scan_poses(wheel, dphi, floor_of_interval, wanted, ia, ib, frac)
+    poses = scan_poses(wheel, laser, pose)
     for g in range(out.shape[0]):
         _fill_virtual(out[g], poses, laser, scan_laser, offsets, ranges, cos_a, sin_a, segment,
                       group_scans[group_offsets[g] : group_offsets[g + 1]])  # fmt: skip
@@ -317,7 +317,7 @@ class MapObjective(ScanGeometry):
         p = self.problem
         sc = p.scans
         spec = p.grid
-        common = (*self.rows(x), *self.pose_args(), sc.laser, sc.offsets, sc.ranges, sc.cos_a,
+        common = (*self.rows(x), self.pose_args(), sc.laser, sc.offsets, sc.ranges, sc.cos_a,
                   sc.sin_a)  # fmt: skip
         grid_args = (
             self._grids,
@@ -357,7 +357,7 @@ class MapObjective(ScanGeometry):
         range of each of its virtual beams (G, virtual_beams), inf where none."""
         sc = self.problem.scans
         out = np.empty((len(self._group_offsets) - 1, len(self._virtual_cos)))
-        _virtual_tables(*self.rows(x), *self.pose_args(), sc.laser, sc.offsets, sc.ranges,
+        _virtual_tables(*self.rows(x), self.pose_args(), sc.laser, sc.offsets, sc.ranges,
                         sc.cos_a, sc.sin_a, sc.segment, self._group_offsets, self._group_scans,
                         out)  # fmt: skip
         return self.scan_poses(x)[self._group_scans[self._group_offsets[:-1]]], out

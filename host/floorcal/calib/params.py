@@ -8,13 +8,17 @@ gives::
 
     {"floors": {LABEL: {"left_radius": m, "right_radius": m,
                         "inv_separation": 1/m, "separation": m}, ...},
-     "lasers": {FRAME_ID: {"x": m, "y": m, "yaw": rad}, ...}, ...}
+     "lasers": {FRAME_ID: {"x": m, "y": m, "yaw": rad[, "time_offset": s]}, ...}, ...}
 
 ``separation`` is written for people and ROS; it is always
-``1 / inv_separation`` (the optimised parameter) and is not read back.
+``1 / inv_separation`` (the optimised parameter) and is not read back. A
+laser's ``time_offset`` (how much later than its stamps its scans were
+measured, against the wheels' clock) is written when it is not 0 and reads as
+0 when absent.
 
 :class:`ParameterLayout` is the one place that knows how the parameters sit in
-a vector: per floor (Rl, Rr, l), then per laser (x, y, yaw).
+a vector: per floor (Rl, Rr, l), then per laser (x, y, yaw), then the time
+offsets of the lasers that calibrate one.
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ from floorcal.errors import FloorcalError, os_reason
 from floorcal.log.session import Session
 
 FLOOR_KEYS = (*WHEEL_KEYS, "separation")  # a floor's keys in calibration.json
+TIME_OFFSET = "time_offset"  # a laser's optional key: in the vector only when calibrated
 
 
 class ParamsError(FloorcalError):
@@ -65,18 +70,24 @@ class WheelParams:
 
 @dataclass(frozen=True)
 class LaserPose:
-    """Pose of one laser on the robot: x, y (m) and yaw (rad) in base_link."""
+    """Pose of one laser on the robot: x, y (m) and yaw (rad) in base_link, and its time
+    offset (s): its scans were measured ``time_offset`` after their stamps, by the wheels'
+    clock (negative: before)."""
 
     x: float
     y: float
     yaw: float
+    time_offset: float = 0.0
 
     def values(self) -> tuple[float, ...]:
         """(x, y, yaw), the order of :data:`LASER_KEYS` and of the parameter vector."""
         return tuple(getattr(self, k) for k in LASER_KEYS)
 
     def to_dict(self) -> dict[str, float]:
-        return dict(zip(LASER_KEYS, self.values(), strict=True))
+        out = dict(zip(LASER_KEYS, self.values(), strict=True))
+        if self.time_offset:
+            out[TIME_OFFSET] = self.time_offset
+        return out
 
 
 @dataclass(frozen=True)
@@ -132,10 +143,13 @@ class Calibration:
             name: WheelParams(**_numbers(source, f"floors.{name}", entry, WHEEL_KEYS, True))
             for name, entry in _section(source, data, "floors").items()
         }
-        lasers = {
-            name: LaserPose(**_numbers(source, f"lasers.{name}", entry, LASER_KEYS, False))
-            for name, entry in _section(source, data, "lasers").items()
-        }
+        lasers = {}
+        for name, entry in _section(source, data, "lasers").items():
+            where = f"lasers.{name}"
+            values = _numbers(source, where, entry, LASER_KEYS, False)
+            if TIME_OFFSET in entry:
+                values |= _numbers(source, where, entry, (TIME_OFFSET,), False)
+            lasers[name] = LaserPose(**values)
         return cls(floors, lasers, source)
 
 
@@ -217,23 +231,25 @@ def truth_of(session: Session) -> Calibration | None:
 
 @dataclass(frozen=True)
 class ParameterLayout:
-    """Where each parameter sits in a vector: per floor (Rl, Rr, l), then per laser (x, y, yaw).
+    """Where each parameter sits in a vector: per floor (Rl, Rr, l), then per laser (x, y,
+    yaw), then the time offset of each laser of ``timed`` (the others' is 0).
 
     The vector methods take one vector (D,) or a batch (..., D).
     """
 
     floors: tuple[str, ...]
     lasers: tuple[str, ...]
+    timed: tuple[str, ...] = field(default=(), kw_only=True)  # lasers with a time offset
 
     @property
     def size(self) -> int:
-        return len(WHEEL_KEYS) * len(self.floors) + len(LASER_KEYS) * len(self.lasers)
+        return self.time_slice.stop
 
     @property
     def names(self) -> list[str]:
-        return [f"{f}.{k}" for f in self.floors for k in WHEEL_KEYS] + [
-            f"{j}.{k}" for j in self.lasers for k in LASER_KEYS
-        ]
+        return ([f"{f}.{k}" for f in self.floors for k in WHEEL_KEYS]
+                + [f"{j}.{k}" for j in self.lasers for k in LASER_KEYS]
+                + [f"{j}.{TIME_OFFSET}" for j in self.timed])  # fmt: skip
 
     @property
     def wheel_slice(self) -> slice:
@@ -241,7 +257,25 @@ class ParameterLayout:
 
     @property
     def laser_slice(self) -> slice:
-        return slice(self.wheel_slice.stop, self.size)
+        start = self.wheel_slice.stop
+        return slice(start, start + len(LASER_KEYS) * len(self.lasers))
+
+    @property
+    def time_slice(self) -> slice:
+        start = self.laser_slice.stop
+        return slice(start, start + len(self.timed))
+
+    def time_offsets(self, x: np.ndarray) -> np.ndarray:
+        """(..., L): every laser's time offset (0 for a laser not in ``timed``)."""
+        x = np.asarray(x)
+        out = np.zeros((*x.shape[:-1], len(self.lasers)))
+        for k, j in enumerate(self.timed):
+            out[..., self.lasers.index(j)] = x[..., self.time_slice.start + k]
+        return out
+
+    def laser_rows(self, x: np.ndarray) -> np.ndarray:
+        """(..., L, 4): rows (x, y, yaw, time offset), one per laser."""
+        return np.concatenate([self.laser_params(x), self.time_offsets(x)[..., None]], axis=-1)
 
     def wheel_params(self, x: np.ndarray) -> np.ndarray:
         """(..., F, 3): rows (Rl, Rr, l), one per floor."""
@@ -253,17 +287,19 @@ class ParameterLayout:
         x = np.asarray(x)
         return x[..., self.laser_slice].reshape(*x.shape[:-1], len(self.lasers), len(LASER_KEYS))
 
-    def join(self, wheels: Any, lasers: Any) -> np.ndarray:
-        """The vector of (F, 3) wheel rows and (L, 3) laser rows."""
+    def join(self, wheels: Any, lasers: Any, time_offsets: Any = ()) -> np.ndarray:
+        """The vector of (F, 3) wheel rows, (L, 3) laser rows and the time offsets of the
+        ``timed`` lasers, in their order."""
         wheels = np.asarray(wheels, dtype=np.float64).reshape(len(self.floors), len(WHEEL_KEYS))
         lasers = np.asarray(lasers, dtype=np.float64).reshape(len(self.lasers), len(LASER_KEYS))
-        return np.concatenate([wheels.ravel(), lasers.ravel()])
+        times = np.asarray(time_offsets, dtype=np.float64).reshape(len(self.timed))
+        return np.concatenate([wheels.ravel(), lasers.ravel(), times])
 
     def calibration(self, x: np.ndarray, source: str = "in memory") -> Calibration:
         floors = {f: WheelParams(*map(float, row))
                   for f, row in zip(self.floors, self.wheel_params(x), strict=True)}  # fmt: skip
         lasers = {j: LaserPose(*map(float, row))
-                  for j, row in zip(self.lasers, self.laser_params(x), strict=True)}  # fmt: skip
+                  for j, row in zip(self.lasers, self.laser_rows(x), strict=True)}  # fmt: skip
         return Calibration(floors, lasers, source)
 
     def vector(self, calibration: Calibration) -> np.ndarray:
@@ -271,6 +307,7 @@ class ParameterLayout:
         return self.join(
             [calibration.wheels_for(f).values() for f in self.floors],
             [calibration.pose_of(j).values() for j in self.lasers],
+            [calibration.pose_of(j).time_offset for j in self.timed],
         )
 
     def from_dict(self, data: Any, source: str) -> np.ndarray:

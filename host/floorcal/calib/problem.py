@@ -209,7 +209,8 @@ class Problem:
         if replace(settings, projection=self.settings.projection) == self.settings:
             return self if settings == self.settings else replace(self, settings=settings)
         scans = _select_scans(self.laser_rows, self.wheel_stamps, settings, self.source)
-        grid = _grid_for(self.space, settings, self.dphi, self.floor_of_interval, scans)
+        grid = _grid_for(self.space, settings, self.dphi, self.floor_of_interval, scans,
+                         self.wheel_stamps)
         return replace(self, settings=settings, scans=scans, grid=grid)
 
     def refinement(self) -> Problem:
@@ -374,7 +375,9 @@ def build_problem(
         _warn(msgs, f"lasers {extra} in the log are not in the config: not used")
     lasers = tuple(config.lasers)
 
-    layout = ParameterLayout(tuple(labels), lasers)
+    # A laser's time offset is in the vector when the config gives it bounds other than 0.
+    timed = tuple(j for j in lasers if config.time_offset_bounds(j) != (0.0, 0.0))
+    layout = ParameterLayout(tuple(labels), lasers, timed=timed)
     # (F, 3, 2) and (L, 3, 2): (min, max) of every parameter.
     wheel_bounds = np.array([[config.wheel_bounds(f)[k] for k in WHEEL_KEYS] for f in labels],
                             dtype=np.float64).reshape(len(labels), len(WHEEL_KEYS), 2)  # fmt: skip
@@ -382,21 +385,24 @@ def build_problem(
                             dtype=np.float64).reshape(len(lasers), len(LASER_KEYS), 2)  # fmt: skip
     if np.any(wheel_bounds[..., 0] <= 0):
         raise ConfigError(f"Could not use config {config.source}: wheel bounds must be positive")
+    time_bounds = np.array([config.time_offset_bounds(j) for j in timed]).reshape(len(timed), 2)
     space = ParameterSpace(
         layout.floors,
         layout.lasers,
-        layout.join(wheel_bounds[..., 0], laser_bounds[..., 0]),
-        layout.join(wheel_bounds[..., 1], laser_bounds[..., 1]),
+        layout.join(wheel_bounds[..., 0], laser_bounds[..., 0], time_bounds[:, 0]),
+        layout.join(wheel_bounds[..., 1], laser_bounds[..., 1], time_bounds[:, 1]),
         layout.join(
-            [config.nominal_wheels(f) for f in labels], [config.nominal_laser(j) for j in lasers]
+            [config.nominal_wheels(f) for f in labels], [config.nominal_laser(j) for j in lasers],
+            [config.nominal_time_offset(j) for j in timed],
         ),
+        timed=timed,
     )
 
     rows = tuple(_LaserRows.of(j, session.lasers[j], stamps, settings, msgs) for j in lasers)
     settings = replace(settings, scan_step=scan_step_for(rows, settings.scan_step,
                                                          settings.search_scans))  # fmt: skip
     scans = _select_scans(rows, stamps, settings, session.source)
-    grid = _grid_for(space, settings, dphi, floor_of_interval, scans)
+    grid = _grid_for(space, settings, dphi, floor_of_interval, scans, stamps)
     return Problem(space, settings, stamps, dphi, floor_of_interval, scans, grid, msgs,
                    session.source, rows)  # fmt: skip
 
@@ -512,13 +518,14 @@ def _grid_for(
     dphi: np.ndarray,
     floor_of_interval: np.ndarray,
     scans: ScanSet,
+    wheel_t: np.ndarray,
 ) -> GridSpec:
     """A grid holding the nominal map, with room for the maps of other parameters.
 
-    Every scan's robot position for the corners of the wheel bounds must lie
-    inside (a scan off the grid would be skipped and flatter the map), and the
-    margin around the nominal map grows with how far those corners move the
-    scans: small in a room, metres on a long open drive.
+    Every scan's robot position for the corners of the wheel bounds, and at the
+    ends of the time offsets' bounds, must lie inside (a scan off the grid would
+    be skipped and flatter the map), and the margin around the nominal map grows
+    with how far those move the scans: small in a room, metres on a long open drive.
     """
     x = space.midpoint
     pose = _scan_positions(space, x, dphi, floor_of_interval, scans)
@@ -536,5 +543,13 @@ def _grid_for(
         xs.append(other[:, 0])
         ys.append(other[:, 1])
         shift = max(shift, float(np.max(np.hypot(*(other[:, :2] - pose[:, :2]).T))))
+    if space.timed:
+        path = integrate(dphi, floor_of_interval, space.wheel_params(x))
+        ends = space.time_slice
+        for dt in (space.lower[ends].min(), space.upper[ends].max()):
+            at = np.stack([np.interp(scans.stamp + dt, wheel_t, path[:, d]) for d in (0, 1)], 1)
+            xs.append(at[:, 0])
+            ys.append(at[:, 1])
+            shift = max(shift, float(np.max(np.hypot(*(at - pose[:, :2]).T))))
     margin = max(GRID_MARGIN, 0.5 + shift)
     return GridSpec.around(np.concatenate(xs), np.concatenate(ys), margin, settings.resolution)

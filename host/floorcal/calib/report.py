@@ -43,7 +43,7 @@ if TYPE_CHECKING:  # matplotlib loads only when a figure is drawn (0.25 s at sta
 from floorcal.calib.config import LASER_KEYS
 from floorcal.calib.engine import FLAT_DROP, MIN_BLOCKS, CalibrationResult
 from floorcal.calib.grid import GridSpec, probability, unpack
-from floorcal.calib.params import FLOOR_KEYS, Calibration
+from floorcal.calib.params import FLOOR_KEYS, TIME_OFFSET, Calibration
 from floorcal.calib.ros_files import number_text, ros2_files, ros_yaml_text
 from floorcal.errors import FloorcalError, os_reason
 
@@ -56,6 +56,7 @@ UNITS = {
     "x": "m",
     "y": "m",
     "yaw": "rad",
+    "time_offset": "s",
 }
 
 # ROS map_server (negate 0): occupancy = (255 - pixel) / 255.
@@ -99,6 +100,11 @@ def _truth_values(truth: Calibration | None) -> dict[str, dict[str, dict[str, fl
     return truth.to_dict() if truth is not None else {"floors": {}, "lasers": {}}
 
 
+def _keys_of(entry: dict[str, float], keys: tuple[str, ...]) -> tuple[str, ...]:
+    """``keys``, and a laser's time offset when its entry has one."""
+    return (*keys, TIME_OFFSET) if TIME_OFFSET in entry else keys
+
+
 def _error(value: float, true: float, key: str) -> float:
     return _wrap(value - true) if key == "yaw" else value - true
 
@@ -112,7 +118,7 @@ def parameter_errors(result: CalibrationResult, truth: Calibration) -> dict[str,
     for group, keys in (("floors", FLOOR_KEYS), ("lasers", LASER_KEYS)):
         for name, entry in params[group].items():
             errs: dict[str, float] = {}
-            for key in keys:
+            for key in _keys_of(entry, keys):
                 true = true_values[group].get(name, {}).get(key)
                 if true is None:
                     continue
@@ -373,6 +379,7 @@ STAGE_TITLES = {
 OBJECTIVE_NAMES = {  # name in a title, and on an axis
     "map_information": ("Map Information I(m)", "I(m) (bits/cell)"),
     "crispness": ("crispness", "crispness"),
+    "thinness": ("thinness (minus the mean squared distance to the lines)", "thinness (cm²)"),
 }
 Stage = tuple[str, list[dict[str, Any]]]
 
@@ -564,6 +571,8 @@ def _error_text(value: float, true: float, key: str) -> str:
         return f"{err * 1000:+.2f} mm"
     if key == "yaw":
         return f"{math.degrees(err):+.3f} deg"
+    if key == TIME_OFFSET:
+        return f"{err * 1000:+.1f} ms"
     return f"{100.0 * err / true:+.3f} %" if true else "-"
 
 
@@ -572,7 +581,7 @@ def _number(value: float | None) -> str:
 
 
 SYMBOLS = {"left_radius": "Rl", "right_radius": "Rr", "inv_separation": "l", "separation": "B",
-           "x": "x", "y": "y", "yaw": "yaw"}  # fmt: skip
+           "x": "x", "y": "y", "yaw": "yaw", "time_offset": "dt"}  # fmt: skip
 
 
 def _spread_text(spread: float, value: float, key: str) -> str:
@@ -582,6 +591,8 @@ def _spread_text(spread: float, value: float, key: str) -> str:
         return f"{spread * 1000:.2f} mm"
     if key == "yaw":
         return f"{math.degrees(spread):.3f} deg"
+    if key == TIME_OFFSET:
+        return f"{spread * 1000:.1f} ms"
     return f"{100.0 * spread / abs(value):.3f} %" if value else "-"
 
 
@@ -609,8 +620,9 @@ def parameter_table(result: CalibrationResult, truth: Calibration | None = None)
     if truth is not None:
         table.add_column("true", justify="right")
         table.add_column("error", justify="right")
-    for group, keys in (("floors", FLOOR_KEYS), ("lasers", LASER_KEYS)):
+    for group, group_keys in (("floors", FLOOR_KEYS), ("lasers", LASER_KEYS)):
         for name, entry in params[group].items():
+            keys = _keys_of(entry, group_keys)
             for key in keys:
                 optimised = f"{name}.{'inv_separation' if key == 'separation' else key}"
                 row = [

@@ -22,7 +22,7 @@ if TYPE_CHECKING:
 
 STAGE_NAMES = {"swarm": "swarm", "refine": "refine (CMA-ES)", "spread": "spread (CMA-ES)"}
 """What each stage is called on the bar; another stage shows its own name."""
-OBJECTIVE_NAMES = {"map_information": "I(m)", "crispness": "crispness"}
+OBJECTIVE_NAMES = {"map_information": "I(m)", "crispness": "crispness", "thinness": "thinness"}
 WIDE = 100
 """Columns a terminal needs for the rate and ETA too (the closing line gives the rate)."""
 
