@@ -205,10 +205,10 @@ def calibrated(real: dict[str, Session]) -> dict[str, CalibrationResult]:
     (with I(m) as its objective: the rover config asks for thinness)."""
     config = load_robot_config(rover_config_path())
     assert set(config.lasers) == {"laser"} and not config.floors
-    assert config.calibration == {"objective": "thinness"}
+    assert config.calibration == {"objective": "thinness", "restarts": 3}
     # Every 20th scan and 10 generations: a few seconds, still a clear gain over nominal.
     overrides = {"scan_step": 20, "generations": 10, "swarm_size": 40, "seed": 0,
-                 "objective": "map_information"}  # fmt: skip
+                 "objective": "map_information", "restarts": 1}  # fmt: skip
     settings = settings_for("paper", config, overrides)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # e.g. observability notes; not under test here

@@ -137,6 +137,37 @@ def test_block_jackknife_is_the_delete_a_group_formula(drive: Session) -> None:
     assert len(seen) == 5 and all(n < len(problem.scans) for n in seen)
 
 
+def test_restarts_add_their_variance_to_the_jackknife(drive: Session) -> None:
+    """With restarts, the spread is sqrt(jackknife of the best run^2 + the restarts'
+    variance): where the optimiser lands is part of the uncertainty."""
+    from floorcal.calib.engine import Run, _Tally
+
+    config = load_robot_config(None)
+    settings = settings_for("default", config, {**QUICK, "restarts": 3})
+    calibrator = Calibrator(config, settings)
+    problem = calibrator.prepare(drive).refinement()
+    size = problem.space.size
+    us = np.random.default_rng(4).uniform(0.3, 0.7, (3, size))
+    values = [1.0, 3.0, 2.0]  # the second run is the best
+    shapes = [np.eye(size) * k for k in (1.0, 2.0, 3.0)]
+    runs = [Run(StageResult(u, v, 0, []), us, StageResult(u, v, 0, [], shape))
+            for u, v, shape in zip(us, values, shapes, strict=True)]  # fmt: skip
+    jackknife = np.linspace(0.001, 0.002, size)
+    got: list[np.ndarray] = []
+
+    def block_spread(problem, u, tally, shape=None):
+        got.append(shape)
+        np.testing.assert_allclose(u, problem.space.to_unit(problem.space.from_unit(us[1])))
+        return jackknife
+
+    calibrator._block_spread = block_spread  # type: ignore[method-assign]
+    x = problem.space.from_unit(us[1])
+    spread = calibrator._spread(problem, runs, x, _Tally(None, settings, 0, 0.0))
+    between = problem.space.from_unit(us).std(axis=0, ddof=1)
+    np.testing.assert_allclose(spread, np.sqrt(jackknife**2 + between**2))
+    assert got[0] is shapes[1]  # the best run's shape
+
+
 def test_determination_rules() -> None:
     assert Determination(0.05, 0.01, False).determined
     spread = Determination(2 * UNDETERMINED_FRACTION, 0.01, False)

@@ -99,7 +99,7 @@ class CalibrationSettings:
     informants: int = 3
     generations: int = 40  # swarm evaluations, the initial one included
     asynchronous: bool = True  # SPSO-2011 as the reference (particles move one by one)
-    restarts: int = 1  # independent swarms (their spread is the reported uncertainty)
+    restarts: int = 1  # independent swarms (their spread joins the reported uncertainty)
     refine_evaluations: int = 0  # CMA-ES evaluations after the swarm; 0 = none (paper)
     refine_scan_step: int = 10  # scans of the refinement stage: every n-th
     search_scans: int = 0  # at least this many scans per laser in the search (0: scan_step)
@@ -115,8 +115,8 @@ class CalibrationSettings:
 
     @property
     def jackknife(self) -> bool:
-        """Whether the spread is the block jackknife: one refined swarm, with a budget."""
-        return self.refine_evaluations > 0 and self.spread_evaluations > 0 and self.restarts == 1
+        """Whether the spread has the block jackknife: refinement, and a budget for it."""
+        return self.refine_evaluations > 0 and self.spread_evaluations > 0
 
     def check(self, where: str) -> None:
         def bad(key: str, why: str) -> ConfigError:

@@ -495,17 +495,22 @@ class Calibrator:
     def _spread(
         self, problem: Problem, runs: list[Run], x: np.ndarray, tally: _Tally
     ) -> np.ndarray:
-        """Per parameter: the restarts' standard deviation; with one refined run the
-        block jackknife over the refinement's scans (``problem``); else the standard
-        deviation of the swarm's personal bests."""
+        """Per parameter: with refinement, the block jackknife over the refinement's scans
+        (``problem``) of the best run, and with restarts the variance of the restarts'
+        results added to its square (where the optimum lands is part of the
+        uncertainty); without the jackknife, the restarts' standard deviation; with one
+        swarm alone, the standard deviation of its personal bests."""
         s = self.settings
         space = problem.space
-        if s.restarts > 1:
-            return np.array([space.from_unit(run.result.u) for run in runs]).std(axis=0, ddof=1)
+        results = np.array([space.from_unit(run.result.u) for run in runs])
+        between = results.std(axis=0, ddof=1) if s.restarts > 1 else np.zeros(space.size)
         if s.jackknife:
-            refined = runs[0].refinement
-            shape = refined.shape if refined is not None else None
-            return self._block_spread(problem, space.to_unit(x), tally, shape)
+            best = runs[int(np.argmax([run.result.value for run in runs]))].refinement
+            shape = best.shape if best is not None else None
+            jackknife = self._block_spread(problem, space.to_unit(x), tally, shape)
+            return np.sqrt(jackknife**2 + between**2)
+        if s.restarts > 1:
+            return between
         # One swarm, no refinement: the spread of its personal bests (how flat the peak is).
         return space.from_unit(runs[0].personal_bests).std(axis=0, ddof=1)
 

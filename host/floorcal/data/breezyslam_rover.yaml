@@ -9,7 +9,9 @@
 # line with one stamp, so nothing says when in its 100 ms turn the scan was measured:
 # the laser's time offset is calibrated (-0.3 to +0.1 s; both logs find -0.155 s). The
 # drives are long (44 m) beside long walls, where crispness and I(m) prefer a shrunken
-# odometry: the objective is thinness (docs/calibration.md, "Long drives").
+# odometry: the objective is thinness (docs/calibration.md, "Long drives"). Its optimum on
+# these drives has more than one peak (2 of 5 seeds end on another one), so three
+# restarts: the best is kept and their spread joins the jackknife's.
 odometry:
   left_radius: [0.070, 0.085]           # m
   right_radius: [0.070, 0.085]          # m
@@ -22,3 +24,4 @@ nominal:
     laser: {x: 0.145, y: 0.0, yaw: 0.0, time_offset: 0.0}
 calibration:
   objective: thinness
+  restarts: 3
