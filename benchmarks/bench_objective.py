@@ -1,5 +1,8 @@
 """Cost of one objective evaluation at the paper's workload and at the default's.
 
+Also thinness, and crispness with the lasers' time offsets calibrated, on the
+default's refinement scans.
+
 Paper workload: a 350 s paper-like simulated session, every 100th scan of each
 of the two lasers (35 scan times x 2 lasers), 2.5 cm grid, the virtual
 projection with 1024 virtual beams. Target (issue: paper preset speed): one
@@ -29,6 +32,7 @@ from floorcal.calib.grid import unpack
 from floorcal.calib.objective import MapObjective
 from floorcal.calib.params import truth_of
 from floorcal.calib.problem import build_problem
+from floorcal.calib.thinness import ThinnessObjective
 from floorcal.sim import SimConfig, simulate
 
 ROUNDS = 9
@@ -59,9 +63,9 @@ def ms(times: list[float]) -> str:
 
 def breakdown(objective: MapObjective, x: np.ndarray) -> str:
     """One thread: the robot poses, the virtual scans, and the rest of an evaluation."""
-    wheel = objective.rows(x)[0]
+    wheel, laser = objective.rows(x)
     args = objective.pose_args()
-    poses = min(timings(lambda: scan_poses(wheel, *args)))
+    poses = min(timings(lambda: scan_poses(wheel, laser, args)))
     # virtual_scans computes the poses twice: for the tables and for their reference poses.
     tables = min(timings(lambda: objective.virtual_scans(x))) - 2 * poses
     whole = min(timings(lambda: objective.information(x)))
@@ -108,6 +112,21 @@ def main() -> None:
         f"{default.beam_step}nd beam, {refine.scans.ranges.size} end points): "
         f"{1e3 * t:.2f} ms/evaluation wall on {cores} cores"
     )
+    thin = ThinnessObjective(replace(refine, settings=replace(refine.settings,
+                                                              objective="thinness")))
+    t = best_of(lambda: thin(batch), repeats=3, inner=5) / len(batch)
+    print(f"thinness (the same scans, {thin.resolution:g} m cells): {1e3 * t:.2f} ms/evaluation "
+          f"wall on {cores} cores")  # fmt: skip
+    # A time offset to calibrate: every wheel sample is integrated, not only the scans'.
+    timed = load_robot_config(None)
+    timed.lasers = {j: {**b, "time_offset": (-0.1, 0.1)} for j, b in timed.lasers.items()}
+    shifted = build_problem(session, timed, replace(default, scan_step=default.refine_scan_step))
+    xs = np.tile(shifted.space.vector(truth), (15, 1))
+    xs[:, shifted.space.time_slice] = 0.01
+    crisp = CrispnessObjective(shifted)
+    t = best_of(lambda: crisp(xs), repeats=3, inner=5) / len(xs)
+    print(f"crispness with both lasers' time offsets calibrated ({len(shifted.dphi)} wheel "
+          f"intervals integrated per evaluation): {1e3 * t:.2f} ms/evaluation wall")  # fmt: skip
 
 
 if __name__ == "__main__":

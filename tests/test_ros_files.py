@@ -292,6 +292,19 @@ def test_calibration_yaml_keeps_its_format() -> None:
     assert "Map Information I(m) = 0.500000 bits/cell" in text
 
 
+def test_calibration_yaml_gives_a_calibrated_time_offset() -> None:
+    from dataclasses import replace
+
+    late = replace(PLAIN, lasers={j: replace(p, time_offset=-0.155) if j == "laser1" else p
+                                  for j, p in PLAIN.lasers.items()})  # fmt: skip
+    text = ros_files.ros_yaml_text(late, 0.5)
+    first, *others = yaml.safe_load(text)["static_transforms"]
+    assert first["time_offset"] == -0.155
+    assert all("time_offset" not in t for t in others)
+    assert "time_offset (s)" in text
+    assert "time_offset" not in ros_files.ros_yaml_text(PLAIN, 0.5)
+
+
 def test_calibration_yaml_with_awkward_names() -> None:
     data = yaml.safe_load(ros_files.ros_yaml_text(AWKWARD, 0.5))
     assert [t["child_frame_id"] for t in data["static_transforms"]] == list(AWKWARD.lasers)

@@ -31,6 +31,7 @@ import xml.etree.ElementTree as ET
 from collections import Counter
 from collections.abc import Iterable
 from decimal import ROUND_CEILING, Decimal
+from typing import Any
 
 import yaml
 
@@ -111,8 +112,9 @@ def static_transform_command(laser: str, x: float, y: float, yaw: float) -> str:
 
 def ros_yaml_text(calibration: Calibration, map_information: float) -> str:
     """calibration.yaml: static transforms base_link -> laser and wheel parameters per floor."""
-    transforms = [
-        {
+    transforms = []
+    for laser, pose in calibration.lasers.items():
+        entry: dict[str, Any] = {
             "frame_id": PARENT_FRAME,
             "child_frame_id": laser,
             "translation": {"x": pose.x, "y": pose.y, "z": 0.0},
@@ -120,8 +122,9 @@ def ros_yaml_text(calibration: Calibration, map_information: float) -> str:
             "yaw": pose.yaw,
             "command": static_transform_command(laser, pose.x, pose.y, pose.yaw),
         }
-        for laser, pose in calibration.lasers.items()
-    ]
+        if pose.time_offset:
+            entry["time_offset"] = pose.time_offset
+        transforms.append(entry)
     wheels = {
         floor: {"left_radius": w.left_radius, "right_radius": w.right_radius,
                 "separation": w.separation, "inv_separation": w.inv_separation}
@@ -140,6 +143,11 @@ def ros_yaml_text(calibration: Calibration, map_information: float) -> str:
         "#   of yaw (rad); command publishes the transform with tf2_ros.\n"
         "# wheels: per floor, radii (m), separation B (m) and inv_separation l = 1/B (1/m).\n"
     )
+    if any(pose.time_offset for pose in calibration.lasers.values()):
+        header += (
+            "# time_offset (s): the laser's scans were measured this long after their\n"
+            "#   stamps; add it to them (urg_node's time_offset parameter does).\n"
+        )
     return header + body
 
 
