@@ -28,6 +28,7 @@ import dataclasses
 import io
 import json
 import math
+import textwrap
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -374,7 +375,7 @@ def map_figure(result: CalibrationResult) -> Figure:
 STAGE_TITLES = {
     "swarm": "swarm (SPSO-2011)",
     "refine": "refine (CMA-ES)",
-    "spread": "spread (CMA-ES, half the scans)",
+    "spread": "spread (CMA-ES, a stretch left out)",
 }
 OBJECTIVE_NAMES = {  # name in a title, and on an axis
     "map_information": ("Map Information I(m)", "I(m) (bits/cell)"),
@@ -382,6 +383,14 @@ OBJECTIVE_NAMES = {  # name in a title, and on an axis
     "thinness": ("thinness (minus the mean squared distance to the lines)", "thinness (cm²)"),
 }
 Stage = tuple[str, list[dict[str, Any]]]
+
+
+TITLE_WIDTH = 100  # characters of a title line that fit the figure's width
+
+
+def _fits(title: str) -> str:
+    """``title`` broken into lines that fit the figure (a long one was cut at both ends)."""
+    return textwrap.fill(title, TITLE_WIDTH)
 
 
 def _stages(history: list[dict[str, Any]]) -> list[Stage]:
@@ -425,7 +434,7 @@ def _objective_panel(panel: SubFigure, stages: list[Stage], objective: str) -> N
 
     name, unit = OBJECTIVE_NAMES.get(objective, (objective, objective))
     own = " (each stage scores its own scans: its own y scale)" if len(stages) > 1 else ""
-    panel.suptitle(f"Optimised objective: {name}, per stage{own}", fontsize="medium")
+    panel.suptitle(_fits(f"Optimised objective: {name}, per stage{own}"), fontsize="medium")
     panel.supxlabel("objective evaluations", fontsize="medium")
     if not stages:
         ax = panel.subplots()
@@ -470,7 +479,7 @@ def _information_panel(panel: SubFigure, stages: list[Stage], result: Calibratio
     why = "" if optimised else " (not optimised, so it need not rise)"
     restarts = len(result.restarts_f)
     more = f", best of {restarts} restarts" if restarts > 1 else ""
-    ax.set_title(f"I(m) of the best parameters so far{why}{more}: final {final}",
+    ax.set_title(_fits(f"I(m) of the best parameters so far{why}{more}: final {final}"),
                  fontsize="medium")  # fmt: skip
     # The I(m) of the best is computed at some entries only (each is a map of the reported scans).
     entries = [h for _, run in stages for h in run if h.get("map_information") is not None]
