@@ -25,7 +25,8 @@ from floorcal.yaml_file import first_unknown, read_yaml, suggestion
 SECTIONS = ("odometry", "floors", "lasers", "nominal", "calibration")
 WHEEL_KEYS = ("left_radius", "right_radius", "inv_separation")
 LASER_KEYS = ("x", "y", "yaw")
-LASER_OPTIONAL_KEYS = ("time_offset",)  # s; absent: 0, not calibrated
+TIME_OFFSET = "time_offset"  # s, a laser's optional key; absent: 0, not calibrated
+LASER_OPTIONAL_KEYS = (TIME_OFFSET,)
 
 
 class ConfigError(FloorcalError):
@@ -67,14 +68,14 @@ class RobotConfig:
 
     def time_offset_bounds(self, laser: str) -> Bounds:
         """Bounds of ``laser``'s time offset (s); (0, 0) when the config gives none."""
-        return self.lasers[laser].get("time_offset", (0.0, 0.0))
+        return self.lasers[laser].get(TIME_OFFSET, (0.0, 0.0))
 
     def nominal_time_offset(self, laser: str) -> float:
         """Nominal time offset of ``laser``: given, else 0 (the stamps as they are) if its
         bounds hold 0, else the middle of its bounds."""
         given = self.nominal.get("lasers", {}).get(laser, {})
         lo, hi = self.time_offset_bounds(laser)
-        return given.get("time_offset", 0.0 if lo <= 0.0 <= hi else 0.5 * (lo + hi))
+        return given.get(TIME_OFFSET, 0.0 if lo <= 0.0 <= hi else 0.5 * (lo + hi))
 
 
 OBJECTIVES = ("map_information", "crispness", "thinness")

@@ -153,11 +153,11 @@ class CalibrationResult:
             b = wheels[f].separation
             entry["separation"] = b * b * entry["inv_separation"]
             floors[f] = entry
-        rows = zip(space.lasers, space.laser_params(self.spread), strict=True)
-        lasers = {j: dict(zip(LASER_KEYS, map(float, row), strict=True)) for j, row in rows}
-        times = space.time_offsets(self.spread)
-        for j in space.timed:
-            lasers[j][TIME_OFFSET] = float(times[space.lasers.index(j)])
+        lasers = {}
+        for j, row in zip(space.lasers, space.laser_rows(self.spread), strict=True):
+            lasers[j] = dict(zip(LASER_KEYS, map(float, row[:3]), strict=True))
+            if j in space.timed:  # a spread only for a calibrated time offset
+                lasers[j][TIME_OFFSET] = float(row[3])
         return {"floors": floors, "lasers": lasers}
 
 

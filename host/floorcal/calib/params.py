@@ -32,12 +32,11 @@ from typing import Any
 
 import numpy as np
 
-from floorcal.calib.config import LASER_KEYS, WHEEL_KEYS
+from floorcal.calib.config import LASER_KEYS, TIME_OFFSET, WHEEL_KEYS
 from floorcal.errors import FloorcalError, os_reason
 from floorcal.log.session import Session
 
 FLOOR_KEYS = (*WHEEL_KEYS, "separation")  # a floor's keys in calibration.json
-TIME_OFFSET = "time_offset"  # a laser's optional key: in the vector only when calibrated
 
 
 class ParamsError(FloorcalError):

@@ -489,14 +489,11 @@ def _virtual_groups(laser: np.ndarray, stamp: np.ndarray, period: np.ndarray) ->
     return group
 
 
-def _scan_positions(
-    space: ParameterSpace, x: np.ndarray, dphi: np.ndarray, floor_of_interval: np.ndarray,
-    scans: ScanSet,
-) -> np.ndarray:  # fmt: skip
-    """Robot pose at every selected scan for the parameter vector ``x``, (S, 3)."""
-    poses = integrate(dphi, floor_of_interval, space.wheel_params(x))
-    p0 = poses[scans.sample]
-    return p0 + scans.frac[:, None] * (poses[scans.sample + 1] - p0)
+def _scan_positions(path: np.ndarray, scans: ScanSet) -> np.ndarray:
+    """Robot pose at every selected scan, (S, 3), on ``path`` (the pose at every wheel
+    sample)."""
+    p0 = path[scans.sample]
+    return p0 + scans.frac[:, None] * (path[scans.sample + 1] - p0)
 
 
 def _wheel_corners(space: ParameterSpace, limit: int = 64) -> np.ndarray:
@@ -528,7 +525,8 @@ def _grid_for(
     with how far those move the scans: small in a room, metres on a long open drive.
     """
     x = space.midpoint
-    pose = _scan_positions(space, x, dphi, floor_of_interval, scans)
+    path = integrate(dphi, floor_of_interval, space.wheel_params(x))
+    pose = _scan_positions(path, scans)
     xs, ys = [pose[:, 0]], [pose[:, 1]]
     lp = space.laser_params(x)
     for s in range(len(scans)):
@@ -539,12 +537,12 @@ def _grid_for(
         ys.append(ey)
     shift = 0.0
     for corner in _wheel_corners(space):
-        other = _scan_positions(space, corner, dphi, floor_of_interval, scans)
+        other = _scan_positions(integrate(dphi, floor_of_interval, space.wheel_params(corner)),
+                                scans)  # fmt: skip
         xs.append(other[:, 0])
         ys.append(other[:, 1])
         shift = max(shift, float(np.max(np.hypot(*(other[:, :2] - pose[:, :2]).T))))
     if space.timed:
-        path = integrate(dphi, floor_of_interval, space.wheel_params(x))
         ends = space.time_slice
         for dt in (space.lower[ends].min(), space.upper[ends].max()):
             at = np.stack([np.interp(scans.stamp + dt, wheel_t, path[:, d]) for d in (0, 1)], 1)

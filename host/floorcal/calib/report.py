@@ -57,7 +57,7 @@ UNITS = {
     "x": "m",
     "y": "m",
     "yaw": "rad",
-    "time_offset": "s",
+    TIME_OFFSET: "s",
 }
 
 # ROS map_server (negate 0): occupancy = (255 - pixel) / 255.
@@ -590,7 +590,7 @@ def _number(value: float | None) -> str:
 
 
 SYMBOLS = {"left_radius": "Rl", "right_radius": "Rr", "inv_separation": "l", "separation": "B",
-           "x": "x", "y": "y", "yaw": "yaw", "time_offset": "dt"}  # fmt: skip
+           "x": "x", "y": "y", "yaw": "yaw", TIME_OFFSET: "dt"}  # fmt: skip
 
 
 def _spread_text(spread: float, value: float, key: str) -> str:

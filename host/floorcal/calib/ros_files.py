@@ -35,7 +35,7 @@ from typing import Any
 
 import yaml
 
-from floorcal.calib.params import Calibration, WheelParams
+from floorcal.calib.params import TIME_OFFSET, Calibration, WheelParams
 
 PARENT_FRAME = "base_link"
 LAUNCH_FILE = "lasers.launch.py"
@@ -123,7 +123,7 @@ def ros_yaml_text(calibration: Calibration, map_information: float) -> str:
             "command": static_transform_command(laser, pose.x, pose.y, pose.yaw),
         }
         if pose.time_offset:
-            entry["time_offset"] = pose.time_offset
+            entry[TIME_OFFSET] = pose.time_offset
         transforms.append(entry)
     wheels = {
         floor: {"left_radius": w.left_radius, "right_radius": w.right_radius,

@@ -4,7 +4,7 @@ Crispness and I(m) both reward a map whose scans pile up on fewer cells. On a
 long drive beside long walls that rewards shrinking the odometry: every scan
 sees a stretch of wall around the robot, and pulling the robot's positions
 together makes those stretches overlap more, though no point moves off its
-wall (docs/calibration.md, "Long drives and the contraction bias"). Thinness
+wall (docs/calibration.md, "Long drives: the contraction bias and thinness"). Thinness
 measures only the distance of the points *across* the walls: the end points
 are splatted with bilinear weights into a coarse grid (``thin_resolution``,
 20 cm) as weighted moments, and every cell contributes the smallest
