@@ -3,6 +3,8 @@ nominal parameters, scan minimums and parameters fixed by the config."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import json
 import warnings
 from pathlib import Path
@@ -73,23 +75,26 @@ def test_windows_hold_the_turning_asked_for_and_cover_the_drive_twice(drive: Ses
 
 
 def test_windowed_crispness_sums_the_windows_own_crispness(drive: Session) -> None:
-    """Two windows that split the scans exactly: the windowed value is the point-weighted
-    mean of the two halves' own crispness."""
+    """Each window's sums, which the kernel builds from its two halves (their own
+    densities and the one between them), are those of the window's scans on their own;
+    the windowed value is their point-weighted mean."""
     config = load_robot_config(None)
-    settings = settings_for("default", config, {"scan_step": 20, "window_turn": 0.0})
+    settings = settings_for("default", config, {"scan_step": 20, "window_turn": 4.0})
     problem = build_problem(drive, config, settings)
     x = problem.space.midpoint
-    half = len(problem.scans) // 2
-    first = problem.scans.stamp < problem.scans.stamp[half]
-    parts = [problem.leave_out(~first), problem.leave_out(first)]
-    points = [p.scans.ranges.size for p in parts]
-    values = [CrispnessObjective(p)(x)[0] for p in parts]
-    whole = CrispnessObjective(problem)
-    whole._window_start = np.array([0, half], dtype=np.int64)
-    whole._window_end = np.array([half, len(problem.scans)], dtype=np.int64)
-    # Points off the splat grid are not counted: all of these land on it.
-    expected = (values[0] * points[0] + values[1] * points[1]) / sum(points)
-    assert whole(x)[0] == pytest.approx(expected, rel=1e-5)
+    windowed = CrispnessObjective(problem)
+    sums = windowed.window_sums(x)[0]
+    assert windowed.windows > 3
+    alone = replace(problem, settings=replace(problem.settings, window_turn=0.0))
+    scans = np.arange(len(problem.scans))
+    for w, (first, stop) in enumerate(zip(windowed.window_start, windowed.window_end,
+                                          strict=True)):  # fmt: skip
+        part = alone.leave_out((scans < first) | (scans >= stop))
+        own = CrispnessObjective(part).window_sums(x)[0]
+        assert own.shape == (1, 2)
+        assert sums[w, 1] == own[0, 1] > 0
+        assert sums[w, 0] == pytest.approx(own[0, 0], rel=1e-6)
+    assert windowed(x)[0] == pytest.approx(sums[:, 0].sum() / sums[:, 1].sum(), rel=1e-12)
 
 
 def test_leaving_out_a_block_keeps_the_other_scans(drive: Session) -> None:

@@ -168,7 +168,8 @@ def test_thinness_equals_its_definition_on_a_simulated_drive() -> None:
     away = truth + 0.2 * (problem.space.upper - problem.space.lower)
     values = ThinnessObjective(problem)(np.stack([truth, away]))
     for x, value in zip((truth, away), values, strict=True):
-        assert value == pytest.approx(reference_thinness(problem, x, 0.2), rel=1e-9)
+        # The objective keeps the end points in float32 (0.1 um at 6 m): 1e-8 of the value.
+        assert value == pytest.approx(reference_thinness(problem, x, 0.2), rel=1e-7)
     assert values[0] > values[1]
 
 

@@ -21,93 +21,118 @@ from typing import TYPE_CHECKING
 import numba as nb
 import numpy as np
 
-from floorcal.calib.geometry import WindowedSplat, scan_end_in_cells, scan_poses
+from floorcal.calib.geometry import WindowedSplat, end_in_cells, laser_in_cells, scan_poses
 
 if TYPE_CHECKING:
     from floorcal.calib.problem import Problem
 
 
-@nb.njit(cache=True)
-def _crispness_one(
-    wheel, laser, pose,
-    scan_laser, offsets, ranges, cos_a, sin_a, window_start, window_end,
-    grid, cell, wx, wy, width, height, x0, y0, inv_h,
-) -> float:  # fmt: skip
-    """Crispness of one parameter vector (its wheel and laser rows), summed over the
-    windows of scans ``window_start[w]:window_end[w]``; ``grid`` must be zero and is
-    left zero."""
-    poses = scan_poses(wheel, laser, pose)
-    acc = 0.0
-    total = 0
-    for w in range(window_start.shape[0]):
-        count = _splat_window(poses, laser, scan_laser, offsets, ranges, cos_a, sin_a,
-                              window_start[w], window_end[w], grid, cell, wx, wy, width,
-                              height, x0, y0, inv_h)  # fmt: skip
-        acc += _self_density(grid, cell, wx, wy, count, width)
-        total += count
-    return acc / total if total else 0.0
-
-
 @nb.njit(cache=True, inline="always")
-def _splat_window(
-    poses, laser, scan_laser, offsets, ranges, cos_a, sin_a, first, stop,
-    grid, cell, wx, wy, width, height, x0, y0, inv_h,
-) -> int:  # fmt: skip
-    """Splat the end points of scans ``first:stop``, remembering each point's cell and
-    weights; the number of points that landed."""
+def _splat_half(
+    poses, laser, scan_laser, offsets, end_x, end_y, first, stop, grid, slot, cell,
+    width, x_limit, y_limit, x0, y0, inv_h,
+) -> tuple[int, float]:  # fmt: skip
+    """Splat the end points of scans ``first:stop`` into the grid's ``slot`` with bilinear
+    weights, each point's cell into ``cell``; the number of points on the grid and the sum
+    of their weights times the density in the other slot (the half before).
+
+    ``grid`` holds two slots a cell, side by side (cell k's slot at 2 k + slot). Indices
+    are unsigned: numba would otherwise test each for Python's negative wrap-around."""
+    own = nb.uint64(slot)
+    other = nb.uint64(1 - slot)
+    right = nb.uint64(2)
+    row = nb.uint64(2 * width)
     count = 0
+    shared = 0.0
     for s in range(first, stop):
+        fx, fy, c, sn = laser_in_cells(poses, laser, scan_laser, s, x0, y0, inv_h)
         for b in range(offsets[s], offsets[s + 1]):
-            k, ax, ay = scan_end_in_cells(poses, laser, scan_laser, s, b, ranges, cos_a, sin_a,
-                                          width, height, x0, y0, inv_h)  # fmt: skip
+            k, ax, ay = end_in_cells(fx, fy, c, sn, end_x[b], end_y[b], x_limit, y_limit,
+                                     width)  # fmt: skip
             if k < 0:
                 continue
-            grid[k] += (1.0 - ax) * (1.0 - ay)
-            grid[k + 1] += ax * (1.0 - ay)
-            grid[k + width] += (1.0 - ax) * ay
-            grid[k + width + 1] += ax * ay
+            w00 = (1.0 - ax) * (1.0 - ay)
+            w10 = ax * (1.0 - ay)
+            w01 = (1.0 - ax) * ay
+            w11 = ax * ay
+            lo = nb.uint64(2 * k)  # cell k's first slot; its right neighbour 2 on
+            hi = lo + row  # the cell above
+            shared += (w00 * grid[lo + other] + w10 * grid[lo + right + other]
+                       + w01 * grid[hi + other] + w11 * grid[hi + right + other])  # fmt: skip
+            grid[lo + own] += w00
+            grid[lo + right + own] += w10
+            grid[hi + own] += w01
+            grid[hi + right + own] += w11
             cell[count] = k
-            wx[count] = ax
-            wy[count] = ay
             count += 1
-    return count
+    return count, shared
 
 
 @nb.njit(cache=True, inline="always")
-def _self_density(grid, cell, wx, wy, count, width) -> float:
-    """Sum over the ``count`` splatted points of their weights times the density they
-    landed on; clears the grid."""
+def _take_off(grid, slot, cell, count, width) -> float:
+    """Zero the cells of ``slot`` that the ``count`` points of ``cell`` were splatted on;
+    the sum of their densities squared (a cell counted once: it is zero the next time)."""
+    own = nb.uint64(slot)
+    right = nb.uint64(2)
+    row = nb.uint64(2 * width)
     acc = 0.0
     for i in range(count):
-        k = cell[i]
-        ax = wx[i]
-        ay = wy[i]
-        acc += (1.0 - ay) * ((1.0 - ax) * grid[k] + ax * grid[k + 1]) + ay * (
-            (1.0 - ax) * grid[k + width] + ax * grid[k + width + 1]
-        )
-    for i in range(count):
-        k = cell[i]
-        grid[k] = 0.0
-        grid[k + 1] = 0.0
-        grid[k + width] = 0.0
-        grid[k + width + 1] = 0.0
+        lo = nb.uint64(2 * cell[i]) + own
+        hi = lo + row
+        for j in (lo, lo + right, hi, hi + right):
+            g = grid[j]
+            acc += g * g
+            grid[j] = 0.0
     return acc
+
+
+@nb.njit(cache=True)
+def _crispness_one(
+    wheel, laser, pose, scan_laser, offsets, end_x, end_y, edges, grid, cell,
+    width, x_limit, y_limit, x0, y0, inv_h, sums,
+) -> None:  # fmt: skip
+    """Window sums of one parameter vector (its wheel and laser rows) into ``sums`` (W, 2):
+    the self-density of window w's points and their number. ``grid`` (cells, 2) must be
+    zero and is left zero; ``cell`` (2, most points of a half) is scratch.
+
+    The self-density of a set of points is the sum over cells of its density squared
+    (sum_i sum_j K(p_i, p_j)). Window w is halves w and w + 1 (``edges``), so its value
+    is the halves' own plus twice the one between them. The halves alternate between
+    the grid's two slots: each half is splatted into its slot while it reads the half
+    before in the other (their shared density), and that half before is then taken off,
+    its own density summed on the way. Two passes over every point, where a window at a
+    time took six (each point lies in two windows).
+    """
+    poses = scan_poses(wheel, laser, pose)
+    halves = edges.shape[0] - 1
+    own = np.zeros(halves)
+    shared = np.zeros(halves)  # with the half before
+    points = np.zeros(halves, dtype=np.int64)
+    for h in range(halves):
+        now = h & 1
+        points[h], shared[h] = _splat_half(poses, laser, scan_laser, offsets, end_x, end_y, edges[h],
+                                           edges[h + 1], grid, now, cell[now], width,
+                                           x_limit, y_limit, x0, y0, inv_h)  # fmt: skip
+        if h > 0:
+            own[h - 1] = _take_off(grid, 1 - now, cell[1 - now], points[h - 1], width)
+    last = halves - 1
+    own[last] = _take_off(grid, last & 1, cell[last & 1], points[last], width)
+    for w in range(halves - 1):
+        sums[w, 0] = own[w] + 2.0 * shared[w + 1] + own[w + 1]
+        sums[w, 1] = points[w] + points[w + 1]
 
 
 @nb.njit(cache=True, parallel=True)
 def _crispness_batch(
-    wheels, lasers, pose,
-    scan_laser, offsets, ranges, cos_a, sin_a, window_start, window_end,
-    grids, cells, wxs, wys, width, height, x0, y0, inv_h, out,
+    wheels, lasers, pose, scan_laser, offsets, end_x, end_y, edges, grids, cells,
+    width, x_limit, y_limit, x0, y0, inv_h, sums,
 ) -> None:  # fmt: skip
     n_threads = grids.shape[0]
     for t in nb.prange(n_threads):
         for m in range(t, wheels.shape[0], n_threads):
-            out[m] = _crispness_one(
-                wheels[m], lasers[m], pose,
-                scan_laser, offsets, ranges, cos_a, sin_a, window_start, window_end,
-                grids[t], cells[t], wxs[t], wys[t], width, height, x0, y0, inv_h,
-            )  # fmt: skip
+            _crispness_one(wheels[m], lasers[m], pose, scan_laser, offsets, end_x, end_y, edges,
+                           grids[t], cells[t], width, x_limit, y_limit, x0, y0, inv_h,
+                           sums[m])  # fmt: skip
 
 
 class CrispnessObjective(WindowedSplat):
@@ -117,16 +142,11 @@ class CrispnessObjective(WindowedSplat):
         self, problem: Problem, threads: int = 0, resolution: float | None = None
     ) -> None:
         super().__init__(problem, threads, resolution or problem.settings.crisp_resolution)
-        self._grids = np.zeros((self.threads, self._width * self._height), dtype=np.float32)
-        n = problem.scans.ranges.size
-        self._cells = np.empty((self.threads, n), dtype=np.int64)
-        self._wx = np.empty((self.threads, n), dtype=np.float32)
-        self._wy = np.empty((self.threads, n), dtype=np.float32)
+        # Two slots a cell, side by side: a point reads one and adds to the other in one
+        # cache line.
+        self._grids = np.zeros((self.threads, 2 * self._width * self._height), dtype=np.float32)
+        self._cells = np.empty((self.threads, 2, self._most_half_beams), dtype=np.int32)
 
-    def __call__(self, xs: np.ndarray) -> np.ndarray:
-        xs = np.atleast_2d(xs)
-        out = np.empty(xs.shape[0])
-        _crispness_batch(*self.rows(xs), self.pose_args(), *self.beam_args(), self._grids,
-                         self._cells, self._wx, self._wy, *self.grid_args(), out)  # fmt: skip
-        self.evaluations += xs.shape[0]
-        return out
+    def _fill(self, wheels: np.ndarray, lasers: np.ndarray, sums: np.ndarray) -> None:
+        _crispness_batch(wheels, lasers, self.pose_args(), *self.beam_args(), self._grids,
+                         self._cells, *self.grid_args(), sums)  # fmt: skip

@@ -49,23 +49,29 @@ def beam_end(
 
 
 @nb.njit(cache=True, inline="always")
-def scan_end_in_cells(
-    poses, laser, scan_laser, s, b, ranges, cos_a, sin_a, width, height, x0, y0, inv_h
-) -> tuple[int, float, float]:
-    """Beam ``b`` of scan ``s`` in a splat grid (``width`` x ``height`` cells of 1/``inv_h``
-    m from (x0, y0)): the cell k at the lower left of its end point and the point's
-    fractions (ax, ay) across it; k = -1 when the point or a neighbour cell is off the grid."""
+def laser_in_cells(poses, laser, scan_laser, s, x0, y0, inv_h) -> tuple[float, float, float, float]:
+    """Scan ``s``'s laser frame in a splat grid's cell units (cells of 1/``inv_h`` m from
+    (x0, y0)): its origin (fx, fy) and its heading's cosine and sine scaled to cells per
+    metre, for :func:`end_in_cells`. Once per scan, so a beam costs no trigonometry."""
     j = scan_laser[s]
     ox, oy, c, sn = laser_frame(poses[s, 0], poses[s, 1], poses[s, 2],
                                 laser[j, 0], laser[j, 1], laser[j, 2])  # fmt: skip
-    ex, ey = beam_end(ox, oy, c, sn, ranges[b], cos_a[b], sin_a[b])
-    fx = (ex - x0) * inv_h
-    fy = (ey - y0) * inv_h
-    if not (0.0 <= fx < width - 1 and 0.0 <= fy < height - 1):
+    return (ox - x0) * inv_h, (oy - y0) * inv_h, c * inv_h, sn * inv_h
+
+
+@nb.njit(cache=True, inline="always")
+def end_in_cells(fx, fy, c, sn, bx, by, x_limit, y_limit, width) -> tuple[int, float, float]:
+    """A beam's end point (bx, by) in its laser's frame (m), with that frame in cells from
+    :func:`laser_in_cells`: the cell k at the lower left of the point and the point's
+    fractions (ax, ay) across it; k = -1 when the point or a neighbour cell is off the
+    grid (``width`` cells a row; ``x_limit``, ``y_limit``: its width and height less 1)."""
+    gx = fx + c * bx - sn * by
+    gy = fy + sn * bx + c * by
+    if not (gx >= 0.0 and gx < x_limit and gy >= 0.0 and gy < y_limit):
         return -1, 0.0, 0.0
-    ix = int(fx)
-    iy = int(fy)
-    return iy * width + ix, fx - ix, fy - iy
+    ix = int(gx)
+    iy = int(gy)
+    return iy * width + ix, gx - ix, gy - iy
 
 
 @nb.njit(cache=True)
@@ -143,7 +149,16 @@ class ScanGeometry:
 class WindowedSplat(ScanGeometry):
     """Base of the objectives that splat the beams' end points into a grid of their own
     (``resolution`` m cells over the occupancy grid's area), window by window of the drive
-    (``window_turn``): the grid's size and the arguments their kernels share."""
+    (``window_turn``).
+
+    Such an objective is ``sum_w a_w / sum_w n_w`` over the windows w, with n_w the points
+    that landed in window w: a subclass's kernel fills the window sums (a_w, n_w) of every
+    candidate (:meth:`window_sums`), and the value of any set of windows, the whole drive
+    or all but a stretch of it (the spread's jackknife), follows from them
+    (:func:`windows_value`). The beams are kept as their end points in their laser's frame
+    in float32 (a tenth of a micrometre at 6 m; 8 bytes a beam, where range, cosine and
+    sine took 24): an evaluation streams them once per window.
+    """
 
     def __init__(self, problem: Problem, threads: int, resolution: float) -> None:
         super().__init__(problem, threads)
@@ -151,15 +166,51 @@ class WindowedSplat(ScanGeometry):
         spec = problem.grid
         self._width = int(math.ceil(spec.width * spec.resolution / resolution)) + 2
         self._height = int(math.ceil(spec.height * spec.resolution / resolution)) + 2
-        self._window_start, self._window_end = problem.windows(problem.settings.window_turn)
+        self.edges = problem.window_edges(problem.settings.window_turn)
+        self.window_start, self.window_end = self.edges[:-2], self.edges[2:]
+        sc = problem.scans
+        self._end_x = (sc.ranges * sc.cos_a).astype(np.float32)
+        self._end_y = (sc.ranges * sc.sin_a).astype(np.float32)
+        beams = np.diff(sc.offsets[self.edges])
+        self._most_half_beams = int(beams.max()) if beams.size else 0  # of one half window
+
+    @property
+    def windows(self) -> int:
+        return len(self.window_start)
 
     def beam_args(self) -> tuple:
-        """The scans' beams and the windows: what the kernels take after the pose."""
+        """The scans' beams and the windows' half edges: what the kernels take after the
+        pose."""
         sc = self.problem.scans
-        return (sc.laser, sc.offsets, sc.ranges, sc.cos_a, sc.sin_a, self._window_start,
-                self._window_end)  # fmt: skip
+        return (sc.laser, sc.offsets, self._end_x, self._end_y, self.edges)
 
     def grid_args(self) -> tuple:
-        """Width, height (cells), origin (m) and cells per metre of the splat grid."""
+        """Width (cells), the limits of a point's cell (width and height less 1), origin (m)
+        and cells per metre of the splat grid."""
         g = self.problem.grid
-        return self._width, self._height, g.x0, g.y0, 1.0 / self.resolution
+        return (self._width, float(self._width - 1), float(self._height - 1), g.x0, g.y0,
+                1.0 / self.resolution)  # fmt: skip
+
+    def _fill(self, wheels: np.ndarray, lasers: np.ndarray, sums: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def window_sums(self, xs: np.ndarray) -> np.ndarray:
+        """(a_w, n_w) of every window for every row of ``xs`` (n, D): shape (n, W, 2)."""
+        xs = np.atleast_2d(xs)
+        sums = np.zeros((xs.shape[0], self.windows, 2))
+        self._fill(*self.rows(xs), sums)
+        self.evaluations += xs.shape[0]
+        return sums
+
+    def __call__(self, xs: np.ndarray) -> np.ndarray:
+        return windows_value(self.window_sums(xs))
+
+
+def windows_value(sums: np.ndarray, keep: np.ndarray | None = None) -> np.ndarray:
+    """``sum_w a_w / sum_w n_w`` over the windows ``keep`` (a mask of W; all when None) of
+    window sums (..., W, 2); 0 where no point landed."""
+    if keep is not None:
+        sums = sums[..., keep, :]
+    a = sums[..., 0].sum(axis=-1)
+    n = sums[..., 1].sum(axis=-1)
+    return np.divide(a, n, out=np.zeros_like(a), where=n > 0)

@@ -240,11 +240,12 @@ class Problem:
         sc = self.scans
         return turned[sc.sample] + sc.frac * (turned[sc.sample + 1] - turned[sc.sample])
 
-    def windows(self, turn: float) -> tuple[np.ndarray, np.ndarray]:
-        """Windows of the drive for a windowed objective: scan index ranges
-        ``start[w]:end[w]`` (scans are in time order), each holding ``turn`` radians of
-        turning, starting every ``turn / 2``, so every stretch of the drive lies in two
-        windows; one window of every scan when ``turn`` is 0 or the drive turns less.
+    def window_edges(self, turn: float) -> np.ndarray:
+        """Edges of the halves of the windows of the drive for a windowed objective: window
+        w is the scans ``edges[w]:edges[w + 2]`` (scans are in time order), holding
+        ``turn`` radians of turning, the next starting ``turn / 2`` later, so every stretch
+        of the drive lies in two windows; one window of every scan (edges 0, n, n) when
+        ``turn`` is 0 or the drive turns less. The last window runs to the end.
 
         Turning, not distance, sizes them: a window must turn for the wheel separation
         to show in it, and the heading error that wheel slip adds grows with the turns.
@@ -252,12 +253,16 @@ class Problem:
         n = len(self.scans)
         at = self.turning_at_scans()
         if turn <= 0 or at[-1] - at[0] <= turn:
-            return np.array([0], dtype=np.int64), np.array([n], dtype=np.int64)
-        starts = np.arange(at[0], at[-1] - 0.5 * turn, 0.5 * turn)
+            return np.array([0, n, n], dtype=np.int64)
+        starts = np.arange(at[0], at[-1] - 0.5 * turn, 0.5 * turn)  # two or more
         first = np.searchsorted(at, starts, side="left")
-        stop = np.searchsorted(at, starts + turn, side="left")
-        stop[-1] = n  # the last window runs to the end of the drive
-        return first.astype(np.int64), stop.astype(np.int64)
+        last = np.searchsorted(at, starts[-2] + turn, side="left")
+        return np.concatenate([first, [last, n]]).astype(np.int64)
+
+    def windows(self, turn: float) -> tuple[np.ndarray, np.ndarray]:
+        """The windows of :meth:`window_edges` as scan ranges ``start[w]:end[w]``."""
+        edges = self.window_edges(turn)
+        return edges[:-2], edges[2:]
 
     def leave_out(self, mask: np.ndarray) -> Problem:
         """The same problem without the scans where ``mask`` is true (same grid)."""

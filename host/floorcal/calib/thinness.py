@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING
 import numba as nb
 import numpy as np
 
-from floorcal.calib.geometry import WindowedSplat, scan_end_in_cells, scan_poses
+from floorcal.calib.geometry import WindowedSplat, end_in_cells, laser_in_cells, scan_poses
 
 if TYPE_CHECKING:
     from floorcal.calib.problem import Problem
@@ -53,22 +53,22 @@ def _line_residual(m) -> float:
 
 @nb.njit(cache=True)
 def _thinness_one(
-    wheel, laser, pose,
-    scan_laser, offsets, ranges, cos_a, sin_a, window_start, window_end,
-    moments, touched, width, height, x0, y0, inv_h,
-) -> float:  # fmt: skip
-    """Thinness of one parameter vector, summed over the windows of scans
-    ``window_start[w]:window_end[w]``; ``moments`` must be zero and is left zero."""
+    wheel, laser, pose, scan_laser, offsets, end_x, end_y, edges,
+    moments, touched, width, x_limit, y_limit, x0, y0, inv_h, sums,
+) -> None:  # fmt: skip
+    """Window sums of one parameter vector into ``sums`` (W, 2): minus the line residual
+    of window w's points (cm²) and their number; window w is the scans
+    ``edges[w]:edges[w + 2]``. ``moments`` must be zero and is left zero."""
     h = 1.0 / inv_h
     poses = scan_poses(wheel, laser, pose)
-    residual = 0.0
-    points = 0
-    for w in range(window_start.shape[0]):
+    for w in range(edges.shape[0] - 2):
         n_touched = 0
-        for s in range(window_start[w], window_end[w]):
+        points = 0
+        for s in range(edges[w], edges[w + 2]):
+            fx, fy, c, sn = laser_in_cells(poses, laser, scan_laser, s, x0, y0, inv_h)
             for b in range(offsets[s], offsets[s + 1]):
-                base, ax, ay = scan_end_in_cells(poses, laser, scan_laser, s, b, ranges, cos_a,
-                                                 sin_a, width, height, x0, y0, inv_h)  # fmt: skip
+                base, ax, ay = end_in_cells(fx, fy, c, sn, end_x[b], end_y[b], x_limit,
+                                            y_limit, width)  # fmt: skip
                 if base < 0:
                     continue
                 for corner in range(4):
@@ -91,28 +91,27 @@ def _thinness_one(
                     moments[k, 4] += weight * u * v
                     moments[k, 5] += weight * v * v
                 points += 1
+        residual = 0.0
         for i in range(n_touched):
             k = touched[i]
             residual += _line_residual(moments[k])
             for d in range(MOMENTS):
                 moments[k, d] = 0.0
-    return -CM2_PER_M2 * residual / points if points else 0.0
+        sums[w, 0] = -CM2_PER_M2 * residual
+        sums[w, 1] = points
 
 
 @nb.njit(cache=True, parallel=True)
 def _thinness_batch(
-    wheels, lasers, pose,
-    scan_laser, offsets, ranges, cos_a, sin_a, window_start, window_end,
-    moments, touched, width, height, x0, y0, inv_h, out,
+    wheels, lasers, pose, scan_laser, offsets, end_x, end_y, edges,
+    moments, touched, width, x_limit, y_limit, x0, y0, inv_h, sums,
 ) -> None:  # fmt: skip
     n_threads = moments.shape[0]
     for t in nb.prange(n_threads):
         for m in range(t, wheels.shape[0], n_threads):
-            out[m] = _thinness_one(
-                wheels[m], lasers[m], pose,
-                scan_laser, offsets, ranges, cos_a, sin_a, window_start, window_end,
-                moments[t], touched[t], width, height, x0, y0, inv_h,
-            )  # fmt: skip
+            _thinness_one(wheels[m], lasers[m], pose, scan_laser, offsets, end_x, end_y, edges,
+                          moments[t], touched[t], width, x_limit, y_limit, x0, y0, inv_h,
+                          sums[m])  # fmt: skip
 
 
 class ThinnessObjective(WindowedSplat):
@@ -125,13 +124,9 @@ class ThinnessObjective(WindowedSplat):
         cells = self._width * self._height
         self._moments = np.zeros((self.threads, cells, MOMENTS))
         # Every point touches at most 4 cells; no window touches more than the grid.
-        most = min(4 * problem.scans.ranges.size, cells)
+        most = max(1, min(8 * self._most_half_beams, cells))
         self._touched = np.empty((self.threads, most), dtype=np.int64)
 
-    def __call__(self, xs: np.ndarray) -> np.ndarray:
-        xs = np.atleast_2d(xs)
-        out = np.empty(xs.shape[0])
-        _thinness_batch(*self.rows(xs), self.pose_args(), *self.beam_args(), self._moments,
-                        self._touched, *self.grid_args(), out)  # fmt: skip
-        self.evaluations += xs.shape[0]
-        return out
+    def _fill(self, wheels: np.ndarray, lasers: np.ndarray, sums: np.ndarray) -> None:
+        _thinness_batch(wheels, lasers, self.pose_args(), *self.beam_args(), self._moments,
+                        self._touched, *self.grid_args(), sums)  # fmt: skip
