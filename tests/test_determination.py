@@ -3,10 +3,9 @@ nominal parameters, scan minimums and parameters fixed by the config."""
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import json
 import warnings
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np

@@ -110,8 +110,8 @@ def _crispness_one(
     points = np.zeros(halves, dtype=np.int64)
     for h in range(halves):
         now = h & 1
-        points[h], shared[h] = _splat_half(poses, laser, scan_laser, offsets, end_x, end_y, edges[h],
-                                           edges[h + 1], grid, now, cell[now], width,
+        points[h], shared[h] = _splat_half(poses, laser, scan_laser, offsets, end_x, end_y,
+                                           edges[h], edges[h + 1], grid, now, cell[now], width,
                                            x_limit, y_limit, x0, y0, inv_h)  # fmt: skip
         if h > 0:
             own[h - 1] = _take_off(grid, 1 - now, cell[1 - now], points[h - 1], width)
