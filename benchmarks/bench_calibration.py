@@ -80,7 +80,7 @@ def measure(session_path: Path, run: str) -> dict:
         determined = result.determination[name].determined
         rows.append((name, error, sd, unit, determined))
     return {"result": result.calibration, "rows": rows, "gap": float(at_result - at_truth),
-            "truth_value": float(at_truth), "wall": wall}  # fmt: skip
+            "truth_value": float(at_truth), "wall": wall, "seconds": result.seconds}  # fmt: skip
 
 
 def summary(m: dict) -> str:

@@ -19,6 +19,7 @@ from __future__ import annotations
 import os
 import statistics
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import replace
 
@@ -27,6 +28,7 @@ import numpy as np
 
 from floorcal.calib.config import load_robot_config, settings_for
 from floorcal.calib.crispness import CrispnessObjective
+from floorcal.calib.engine import Calibrator
 from floorcal.calib.geometry import scan_poses
 from floorcal.calib.grid import unpack
 from floorcal.calib.objective import MapObjective
@@ -35,6 +37,7 @@ from floorcal.calib.problem import build_problem
 from floorcal.calib.thinness import ThinnessObjective
 from floorcal.sim import SimConfig, simulate
 
+CRISP_TARGET_MS = 4.0  # the default's refinement workload, all cores
 ROUNDS = 9
 CALLS = 40
 TARGET_MS = 3.0  # the paper's workload, all cores
@@ -55,6 +58,32 @@ def timings(fn: Callable[[], object], rounds: int = ROUNDS, calls: int = CALLS) 
 def best_of(fn: Callable[[], object], repeats: int = 5, inner: int = 40) -> float:
     """Best mean time of ``inner`` calls over ``repeats`` rounds, in seconds per call."""
     return min(timings(fn, repeats, inner))
+
+
+@numba.njit(parallel=True, cache=True)
+def _stream(src: np.ndarray, dst: np.ndarray) -> None:
+    for i in numba.prange(src.shape[0]):
+        dst[i] = src[i] * 1.000001
+
+
+def memory_bandwidth(megabytes: int = 512) -> float:
+    """Bytes a second this machine reads and writes streaming through arrays much larger
+    than its caches, on all threads (the best of 5)."""
+    src = np.ones(megabytes * 2**20 // 4, dtype=np.float32)
+    dst = np.zeros_like(src)
+    _stream(src, dst)
+    best = min(timings(lambda: _stream(src, dst), rounds=5, calls=1))
+    return 2 * src.nbytes / best
+
+
+def crispness_bytes(objective: CrispnessObjective) -> float:
+    """Bytes one crispness evaluation loads and stores: for each beam, its end point read
+    (2 float32), and in the splat pass 4 reads of the other slot, 4 reads and 4 writes of
+    its own (float32) and its cell index written (int32); in the pass that takes it off,
+    its cell index read and 4 cells read and zeroed (every end point lands on the grid,
+    which holds the scans for every corner of the bounds)."""
+    beams = objective.problem.scans.ranges.size
+    return beams * (8 + 4 * 4 + 8 * 4 + 4 + 4 + 8 * 4)
 
 
 def ms(times: list[float]) -> str:
@@ -102,16 +131,27 @@ def main() -> None:
             print(f"  1 thread, best: {breakdown(MapObjective(problem, threads=1), x)}")
     numba.set_num_threads(cores)
     default = settings_for("default", robot)
-    refine = build_problem(session, robot, replace(default, scan_step=default.refine_scan_step))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        refine = Calibrator(robot, default).prepare(session).refinement()
     x = refine.space.vector(truth)
     crisp = CrispnessObjective(refine)
-    batch = np.tile(x, (15, 1))  # one CMA-ES population
-    t = best_of(lambda: crisp(batch), repeats=3, inner=5) / len(batch)
+    batch = np.tile(x, (12, 1))  # about one CMA-ES population
+    t = best_of(lambda: crisp(batch), repeats=5, inner=5) / len(batch)
+    per_scan = len(refine.scans) // len(refine.space.lasers)
     print(
-        f"crispness (default refinement: every {default.refine_scan_step}th scan, every "
-        f"{default.beam_step}nd beam, {refine.scans.ranges.size} end points): "
-        f"{1e3 * t:.2f} ms/evaluation wall on {cores} cores"
+        f"crispness (default refinement: {per_scan} scans a laser, every "
+        f"{default.beam_step}nd beam, {refine.scans.ranges.size} end points, "
+        f"{crisp.windows} windows): {1e3 * t:.2f} ms/evaluation wall on {cores} cores "
+        f"(target {CRISP_TARGET_MS:g} ms)"
     )
+    touched = crispness_bytes(crisp)
+    bandwidth = memory_bandwidth()
+    bound = touched / bandwidth
+    print(f"  bytes it touches: {touched / 1e6:.1f} MB an evaluation (every load and store of "
+          f"its arrays); the machine's memory moves {bandwidth / 1e9:.1f} GB/s (streaming "
+          f"read + write, {cores} threads): {1e3 * bound:.2f} ms; the evaluation takes "
+          f"{t / bound:.2f}x that (target within 3x)")  # fmt: skip
     thin = ThinnessObjective(replace(refine, settings=replace(refine.settings,
                                                               objective="thinness")))
     t = best_of(lambda: thin(batch), repeats=3, inner=5) / len(batch)

@@ -118,7 +118,7 @@ def test_the_listed_default_departures_are_the_real_ones() -> None:
     for name, value in named.items():
         assert yaml.safe_load(value) == getattr(PRESETS["default"], name)
     words = ["zero", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten",
-             "eleven", "twelve", "thirteen"]  # fmt: skip
+             "eleven", "twelve", "thirteen", "fourteen", "fifteen"]  # fmt: skip
     assert words.index(listed.group(1)) == len(differ)
 
 

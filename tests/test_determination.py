@@ -19,6 +19,7 @@ from floorcal.calib.engine import (
     Calibrator,
     Determination,
     StageResult,
+    half_samples,
 )
 from floorcal.calib.problem import CalibrationWarning, build_problem, scan_step_for
 from floorcal.calib.report import calibration_json
@@ -114,20 +115,34 @@ def test_leaving_out_a_block_keeps_the_other_scans(drive: Session) -> None:
     assert sc.group.min() == 0 and np.all(np.diff(np.unique(sc.group)) == 1)
 
 
-def test_block_jackknife_is_the_delete_a_group_formula(drive: Session) -> None:
-    """With the refinements replaced by known leave-one-out estimates t_k, the spread is
-    sqrt((K - 1) / K * sum (t_k - mean)^2)."""
+def test_half_samples_are_balanced() -> None:
+    """Every stretch is kept in half of the half-samples, every pair of stretches together
+    in a quarter of them (balanced repeated replication), each half-sample with its
+    complement."""
+    halves = half_samples(8)
+    assert halves.shape == (14, 8)
+    assert np.all(halves.sum(axis=1) == 4)
+    assert np.all(halves.sum(axis=0) == 7)
+    together = halves.T.astype(int) @ halves.astype(int)
+    assert np.all(together[~np.eye(8, dtype=bool)] == 3)
+    rows = {tuple(r) for r in halves}
+    assert all(tuple(~np.array(r)) in rows for r in rows)
+
+
+def test_half_sample_jackknife_is_the_delete_half_formula(drive: Session) -> None:
+    """With the refinements replaced by known half-sample estimates t_s, the spread is
+    sqrt(mean_s (t_s - mean t)^2), and each is of the scans of its four stretches."""
     config = load_robot_config(None)
-    settings = settings_for("default", config, {**QUICK, "spread_blocks": 5})
+    settings = settings_for("default", config, {**QUICK, "spread_blocks": 8})
     calibrator = Calibrator(config, settings)
     problem = calibrator.prepare(drive).refinement()
-    t = np.random.default_rng(3).uniform(0.4, 0.6, (5, problem.space.size))
-    seen: list[int] = []
+    t = np.random.default_rng(3).uniform(0.4, 0.6, (14, problem.space.size))
+    seen: list[np.ndarray] = []
 
     def known(space, objective, u0, evaluations, seed, stage, restart, tally, sigma=None,
               shape=None):  # fmt: skip
         k = len(seen)
-        seen.append(len(objective.problem.scans))
+        seen.append(objective.problem.scans.stamp)
         return StageResult(t[k], 0.0, evaluations, [])
 
     calibrator._refine = known  # type: ignore[method-assign]
@@ -136,9 +151,12 @@ def test_block_jackknife_is_the_delete_a_group_formula(drive: Session) -> None:
     spread = calibrator._block_spread(problem, np.full(problem.space.size, 0.5),
                                       _Tally(None, settings, 0, 0.0))  # fmt: skip
     x = problem.space.from_unit(t)
-    expected = np.sqrt(4 / 5 * ((x - x.mean(axis=0)) ** 2).sum(axis=0))
+    expected = np.sqrt(((x - x.mean(axis=0)) ** 2).mean(axis=0))
     assert np.allclose(spread, expected)
-    assert len(seen) == 5 and all(n < len(problem.scans) for n in seen)
+    blocks = problem.time_blocks(8)
+    for stamps, keep in zip(seen, half_samples(8), strict=True):
+        kept = np.any([b for b, k in zip(blocks, keep, strict=True) if k], axis=0)
+        assert np.array_equal(stamps, problem.scans.stamp[kept])
 
 
 def test_restarts_add_their_variance_to_the_jackknife(drive: Session) -> None:
@@ -245,11 +263,14 @@ def test_nominal_parameters_from_the_config(drive: Session, tmp_path: Path) -> N
     assert 0 < out["nominal"]["map_information"] < 2
     assert out["map"] == {"projection": "rays", "scan_step": 5, "beam_step": 1,
                           "scans": len(result.problem.scans), "resolution": 0.025}  # fmt: skip
-    # Every stage counts: the swarm, the refinement and the jackknife's 8 refinements (each
-    # CMA-ES stops at whole populations within its budget).
+    # Every stage counts: the swarm, the refinement and the jackknife's 14 half-sample
+    # refinements (each CMA-ES stops at whole populations within its budget).
     swarm = QUICK["generations"] * QUICK["swarm_size"]
     assert swarm + QUICK["refine_evaluations"] < out["evaluations"] <= swarm + QUICK[
-        "refine_evaluations"] + 8 * QUICK["spread_evaluations"] + 2 + 2 * result.problem.space.size
+        "refine_evaluations"] + 14 * QUICK["spread_evaluations"] + 2 + 2 * result.problem.space.size
+    assert list(out["stage_seconds"]) == ["prepare", "swarm", "refine", "spread", "checks",
+                                          "report"]  # fmt: skip
+    assert all(v >= 0 for v in out["stage_seconds"].values())
     json.dumps(out, allow_nan=False)
 
 

@@ -105,9 +105,11 @@ class CalibrationSettings:
     refine_scan_step: int = 10  # scans of the refinement stage: every n-th
     search_scans: int = 0  # at least this many scans per laser in the search (0: scan_step)
     refine_scans: int = 0  # at least this many per laser in the refinement (0: its step)
+    search_max_scans: int = 0  # at most this many scans of any laser in the search (0: any)
+    refine_max_scans: int = 0  # at most this many of any laser in the refinement (0: any)
     refine_sigma: float = 0.05  # CMA-ES initial step, as a fraction of each bound range
-    spread_evaluations: int = 0  # per block of the jackknife spread (refinement only)
-    spread_blocks: int = 8  # stretches of the drive left out in turn by the jackknife
+    spread_evaluations: int = 0  # per half-sample of the jackknife spread (refinement only)
+    spread_blocks: int = 8  # stretches of the drive the jackknife's half-samples are of
     scan_offset: int = 0  # first scan used (every scan_step-th from here)
     beam_step: int = 1  # use every n-th beam of each scan
     min_floor_run_s: float = 0.0  # /floor/class runs shorter than this join the floor before
@@ -137,8 +139,9 @@ class CalibrationSettings:
         ):
             if getattr(self, key) < 1:
                 raise bad(key, "must be 1 or more")
-        if self.spread_blocks < 2:
-            raise bad("spread_blocks", "must be 2 or more")
+        if self.spread_blocks < 2 or self.spread_blocks & (self.spread_blocks - 1):
+            raise bad("spread_blocks", f"= {self.spread_blocks} must be a power of 2 (2, 4, 8, "
+                      "16, ...): the jackknife's half-samples are balanced by a Hadamard matrix")
         if self.swarm_size < 2:
             raise bad("swarm_size", "must be 2 or more")
         if self.median_window < 1 or self.median_window % 2 == 0:
@@ -156,6 +159,9 @@ class CalibrationSettings:
             raise bad("thin_resolution", "must be between 0.02 and 1 m")
         if self.search_scans < 0 or self.refine_scans < 0:
             raise bad("search_scans", "and refine_scans must be 0 (no minimum) or more")
+        for key in ("search_max_scans", "refine_max_scans"):
+            if getattr(self, key) < 0:
+                raise bad(key, "must be 0 (no maximum) or more")
         if self.refine_evaluations < 0 or self.spread_evaluations < 0 or self.scan_offset < 0:
             raise bad("refine_evaluations", "and spread_evaluations, scan_offset must be >= 0")
         if not (math.isfinite(self.window_turn) and self.window_turn >= 0):
@@ -175,8 +181,9 @@ PRESETS: dict[str, CalibrationSettings] = {
     # SPSO-2011 (asynchronous, as the reference), virtual-scan projection, I(m)
     # as the fitness, no refinement.
     "paper": CalibrationSettings(),
-    # Measured best (docs/calibration.md): the swarm on crispness over every
-    # 40th scan, CMA-ES refinement over every 5th (every 2nd beam), block-jackknife spread.
+    # Measured best (docs/calibration.md): the swarm on crispness over every 40th scan
+    # (80-160 a laser), CMA-ES refinement over every 10th (350-700 a laser), every 2nd
+    # beam, the balanced half-sample jackknife's spread.
     "default": CalibrationSettings(
         objective="crispness",
         projection="rays",
@@ -184,13 +191,15 @@ PRESETS: dict[str, CalibrationSettings] = {
         beam_step=2,
         asynchronous=False,
         refine_evaluations=3000,
-        refine_scan_step=5,
+        refine_scan_step=10,
         refine_sigma=0.02,
-        spread_evaluations=600,
+        spread_evaluations=150,
         min_floor_run_s=2.0,
         window_turn=5.0,
         search_scans=80,
-        refine_scans=700,
+        refine_scans=350,
+        search_max_scans=160,
+        refine_max_scans=700,
     ),
 }
 DEFAULT_PRESET = "default"

@@ -121,6 +121,7 @@ class CalibrationResult:
     nominal_objective_value: float = math.nan  # ... at the nominal parameters
     nominal_map_information: float = math.nan  # I(m) of the reported map, nominal parameters
     determination: dict[str, Determination] = field(default_factory=dict)  # by FLOOR.KEY name
+    seconds: dict[str, float] = field(default_factory=dict)  # wall time of every stage
 
     @property
     def undetermined(self) -> list[str]:
@@ -233,6 +234,14 @@ class _Tally:
         self.total = total
         self.start = start
         self.done = 0
+        self.seconds: dict[str, float] = {}  # per stage, in the order they ran
+        self._lap = start
+
+    def lap(self, stage: str) -> None:
+        """Count the time since the last lap (or the start) to ``stage``."""
+        now = time.perf_counter()
+        self.seconds[stage] = self.seconds.get(stage, 0.0) + now - self._lap
+        self._lap = now
 
     def report(
         self, stage: str, restart: int, step: int, steps: int, best: float, mean: float,
@@ -289,7 +298,7 @@ class Calibrator:
         s = self.settings
         swarm = s.restarts * s.generations * s.swarm_size
         refine = s.restarts * s.refine_evaluations
-        spread = s.spread_blocks * s.spread_evaluations if s.jackknife else 0
+        spread = 2 * (s.spread_blocks - 1) * s.spread_evaluations if s.jackknife else 0
         checks = 2 + 2 * size  # the result and the nominal point, then two probes each
         return swarm + refine + spread + checks
 
@@ -302,11 +311,13 @@ class Calibrator:
         search = self._objective(problem)
         refine_problem = problem.refinement()
         refine = self._objective(refine_problem) if s.refine_evaluations else None
+        tally.lap("prepare")
         runs = [self._run(problem.space, search, refine, r, tally) for r in range(s.restarts)]
         best = int(np.argmax([run.result.value for run in runs]))
         restarts_x = np.array([problem.space.from_unit(run.result.u) for run in runs])
         x = restarts_x[best]
         spread = self._spread(refine_problem, runs, x, tally)
+        tally.lap("spread")
         at_bound = problem.space.at_bound(x)
         for name, value, side, bound in at_bound:
             problem.warn(
@@ -326,15 +337,20 @@ class Calibrator:
         for name, d in determination.items():
             if d.reasons():
                 problem.warn(f"{name} is not determined by the log: {' and '.join(d.reasons())}")
+        tally.lap("checks")
 
         report = report_problem(problem)
         information = MapObjective(report, threads=s.threads)
         grid_counts = information.map(x)
         history = self._history(runs[best].trace, information)
+        map_information = information.information(x)
+        nominal_map_information = information.information(nominal)
+        scan_poses = information.scan_poses(x)
+        tally.lap("report")
         return CalibrationResult(
             problem=report,
             x=x,
-            map_information=information.information(x),
+            map_information=map_information,
             evaluations=tally.done,
             elapsed_s=time.perf_counter() - start,
             history=history,
@@ -343,14 +359,15 @@ class Calibrator:
             restarts_f=np.array([run.result.value for run in runs]),
             grid_counts=grid_counts,
             trajectory=trajectory(report, x),
-            scan_poses=information.scan_poses(x),
+            scan_poses=scan_poses,
             settings=s,
             warnings=list(problem.warnings),
             at_bound=[name for name, *_ in at_bound],
             objective_value=float(values[0]),
             nominal_objective_value=float(values[1]),
-            nominal_map_information=information.information(nominal),
+            nominal_map_information=nominal_map_information,
             determination=determination,
+            seconds=dict(tally.seconds),
         )
 
     def _floor_blocks(self, problem: Problem) -> np.ndarray:
@@ -401,12 +418,14 @@ class Calibrator:
     ) -> Run:  # fmt: skip
         s = self.settings
         result, personal_bests = self._search(space, search, restart, tally)
+        tally.lap("swarm")
         run = Run(result, personal_bests)
         if refine is not None:
             run.refinement = self._refine(
                 space, refine, result.u, s.refine_evaluations, s.seed + restart, "refine",
                 restart, tally,
             )  # fmt: skip
+            tally.lap("refine")
         return run
 
     def _search(
@@ -475,7 +494,7 @@ class Calibrator:
         used = 0
         best_u, best = start, -math.inf
         trace: list[TracePoint] = []
-        while used + es.popsize <= evaluations and not es.stop():
+        while used + es.popsize <= evaluations and not es.stop() and not _stalled(trace):
             samples = np.array(es.ask())
             candidates = to_unit(samples)
             values = np.asarray(objective(space.from_unit(candidates)), dtype=np.float64)
@@ -517,28 +536,38 @@ class Calibrator:
     def _block_spread(
         self, problem: Problem, u: np.ndarray, tally: _Tally, shape: np.ndarray | None = None
     ) -> np.ndarray:
-        """Delete-a-block jackknife over time: the refinement repeated from ``u`` with each
-        of ``spread_blocks`` consecutive stretches of the drive left out in turn, each
-        starting with the shape of ``shape`` (the refinement's last search covariance).
+        """Balanced half-sample jackknife over time: the refinement repeated from ``u``
+        on each half of the drive that :func:`half_samples` picks from ``spread_blocks``
+        consecutive stretches, each starting with the shape of ``shape`` (the
+        refinement's last search covariance).
 
-        Blocks of the drive, unlike interleaved scans, each carry their own wheel slip
-        and drift, so the spread of the K leave-one-out estimates t_k measures how much
-        the result depends on the drive: the standard error is
-        sqrt((K - 1) / K * sum_k (t_k - mean t)^2).
+        Stretches of the drive, unlike interleaved scans, each carry their own wheel
+        slip and drift, so the spread of the estimates t_s measures how much the result
+        depends on the drive. Leaving out half (the delete-d jackknife with d = n / 2,
+        balanced as in balanced repeated replication) and not one stretch: the objective
+        is rough at the scale of the standard error (its 1 cm splat cells), so every
+        re-optimisation lands a little off its own optimum, and the delete-one formula
+        multiplies that by K - 1 (on ten simulated sessions its spread was 3-4 times
+        the errors, growing with K). With halves the standard error is
+        sqrt(mean_s (t_s - mean t)^2), the landing error counted once; the delete-d
+        jackknife is also the one that holds for non-smooth estimators (Shao and Wu,
+        1989).
         """
         s = self.settings
         space = problem.space
         start = None if shape is None else widened(shape)
+        blocks = problem.time_blocks(s.spread_blocks)
+        halves = half_samples(len(blocks))
         estimates = []
-        for k, block in enumerate(problem.time_blocks(s.spread_blocks)):
-            rest = problem.leave_out(block)
+        for k, keep in enumerate(halves):
+            out = np.any([b for b, kept in zip(blocks, keep, strict=True) if not kept], axis=0)
+            rest = problem.leave_out(out)
             result = self._refine(space, self._objective(rest), u, s.spread_evaluations,
                                   s.seed + 1000 + k, "spread", 0, tally,
                                   s.refine_sigma * SPREAD_SIGMA, start)  # fmt: skip
             estimates.append(space.from_unit(result.u))
         t = np.array(estimates)
-        blocks = len(t)
-        return np.sqrt((blocks - 1) / blocks * ((t - t.mean(axis=0)) ** 2).sum(axis=0))
+        return np.sqrt(((t - t.mean(axis=0)) ** 2).mean(axis=0))
 
     @staticmethod
     def _history(
@@ -569,6 +598,34 @@ class Calibrator:
                             "mean": t.mean, "evaluations": t.evaluations,
                             "map_information": mi})  # fmt: skip
         return history
+
+
+STALL_EVALUATIONS = 400
+STALL_RISE = 1e-6
+"""A refinement whose best rose by less than this fraction over its last STALL_EVALUATIONS
+evaluations stops: on the simulated sessions its results moved by less than 0.001 % after
+that (docs/calibration.md, "Speed")."""
+
+
+def _stalled(trace: list[TracePoint]) -> bool:
+    """Whether the refinement of ``trace`` (its iterations so far) has stalled."""
+    if not trace or trace[0].stage != "refine":
+        return False
+    last = trace[-1]
+    if last.evaluations - trace[0].evaluations < STALL_EVALUATIONS:
+        return False
+    back = next(t for t in reversed(trace)
+                if last.evaluations - t.evaluations >= STALL_EVALUATIONS)  # fmt: skip
+    return last.best - back.best < STALL_RISE * abs(last.best)
+
+
+def half_samples(blocks: int) -> np.ndarray:
+    """Balanced half-samples of ``blocks`` (a power of 2): the rows of a Hadamard matrix
+    but the first, and their complements, as masks of the blocks kept."""
+    from scipy.linalg import hadamard
+
+    rows = hadamard(blocks)[1:] > 0
+    return np.vstack([rows, ~rows])
 
 
 def _last_shape(es: Any, mix: np.ndarray | None) -> np.ndarray | None:

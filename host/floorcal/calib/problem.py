@@ -215,10 +215,11 @@ class Problem:
 
     def refinement(self) -> Problem:
         """The refinement stage's problem: every ``refine_scan_step``-th scan, or more
-        often for at least ``refine_scans`` scans of every laser."""
+        often for at least ``refine_scans`` scans of every laser, or less often for at
+        most ``refine_max_scans`` of any."""
         s = self.settings
         return self.subset(scan_step=scan_step_for(self.laser_rows, s.refine_scan_step,
-                                                   s.refine_scans))  # fmt: skip
+                                                   s.refine_scans, s.refine_max_scans))
 
     def time_blocks(self, blocks: int) -> list[np.ndarray]:
         """Masks (S,) of ``blocks`` consecutive stretches of the drive with equal numbers
@@ -405,20 +406,28 @@ def build_problem(
 
     rows = tuple(_LaserRows.of(j, session.lasers[j], stamps, settings, msgs) for j in lasers)
     settings = replace(settings, scan_step=scan_step_for(rows, settings.scan_step,
-                                                         settings.search_scans))  # fmt: skip
+                                                         settings.search_scans,
+                                                         settings.search_max_scans))
     scans = _select_scans(rows, stamps, settings, session.source)
     grid = _grid_for(space, settings, dphi, floor_of_interval, scans, stamps)
     return Problem(space, settings, stamps, dphi, floor_of_interval, scans, grid, msgs,
                    session.source, rows)  # fmt: skip
 
 
-def scan_step_for(rows: tuple[_LaserRows, ...], step: int, at_least: int) -> int:
+def scan_step_for(
+    rows: tuple[_LaserRows, ...], step: int, at_least: int, at_most: int = 0
+) -> int:
     """``step``, made smaller where needed for ``at_least`` scans of every laser (0: no
-    minimum): a short log keeps enough scans to constrain its parameters."""
-    if at_least <= 0:
-        return step
-    fewest = min(len(r.inside) for r in rows)
-    return max(1, min(step, fewest // at_least))
+    minimum), so that a short log keeps enough scans to constrain its parameters; then
+    larger where needed for at most ``at_most`` scans of any laser (0: no maximum), so
+    that a long log costs no more than that a stage."""
+    if at_least > 0:
+        fewest = min(len(r.inside) for r in rows)
+        step = max(1, min(step, fewest // at_least))
+    if at_most > 0:
+        most = max(len(r.inside) for r in rows)
+        step = max(step, -(-most // at_most))
+    return step
 
 
 def _select_scans(

@@ -4,9 +4,10 @@
 
 - ``calibration.json``: the parameters (:mod:`floorcal.calib.params`), map_information
   (of one defined map, whatever the preset), the optimised objective's name and value,
-  the nominal parameters with both figures, evaluations (every stage), elapsed_s and
-  history, plus spread, settings, warnings, at_bound, undetermined and the numbers
-  behind it (determination), grid, restarts and (with a truth) the error against it;
+  the nominal parameters with both figures, evaluations (every stage), elapsed_s (and
+  stage_seconds, the wall time of every stage) and history, plus spread, settings,
+  warnings, at_bound, undetermined and the numbers behind it (determination), grid,
+  restarts and (with a truth) the error against it;
 - ``calibration.yaml``: ROS-friendly static transforms base_link -> laser and
   the wheel parameters per floor;
 - ``map.pgm`` + ``map.yaml``: the map in ROS map_server format;
@@ -156,6 +157,7 @@ def calibration_json(
         "map_information": result.map_information,
         "evaluations": result.evaluations,
         "elapsed_s": result.elapsed_s,
+        "stage_seconds": dict(result.seconds),
         "history": [dict(h) for h in result.history],
         "objective": result.settings.objective,
         "spread": result.spread_dict(),
