@@ -109,6 +109,12 @@ def measure(name: str, command: list[str], out: Path, runs: int) -> dict[str, fl
     for key, values in rows.items():
         print(f"  {key:32s} {summary(values)}")
     fit = sum(statistics.median(v) for k, v in rows.items() if k.startswith("fit: "))
+    data = json.loads((out / "calibration.json").read_text())
+    swarm = statistics.median(rows["fit: swarm"])
+    evaluations = data["settings"]["generations"] * data["settings"]["swarm_size"]
+    print(f"  per swarm evaluation             {1e3 * swarm / evaluations:.2f} ms "
+          f"({evaluations} in {swarm:.2f} s, median); {data['evaluations']} evaluations "
+          f"over all stages")  # fmt: skip
     return {"wall": min(walls), "peak": max(peaks), "fit": fit}
 
 

@@ -17,17 +17,15 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_calibration import measure  # noqa: E402  (a sibling benchmark's measurement)
-
-from floorcal.log.mcap_io import write_session  # noqa: E402
-from floorcal.sim.simulate import SimConfig, simulate  # noqa: E402
+# The sibling benchmark's measurement (`python benchmarks/...` puts benchmarks/ on the path).
+from bench_calibration import measure
+from floorcal.log.mcap_io import write_session
+from floorcal.sim.simulate import SimConfig, simulate
 
 
 def main() -> None:

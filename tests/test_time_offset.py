@@ -28,7 +28,7 @@ from floorcal.calib.odometry import integrate
 from floorcal.calib.params import Calibration, LaserPose, ParameterLayout, ParamsError
 from floorcal.calib.problem import CalibrationWarning, Problem, build_problem
 from floorcal.cli.main import main
-from floorcal.log.mcap_io import write_session
+from floorcal.log.mcap_io import read_session, write_session
 from floorcal.log.session import Session
 from floorcal.sim import SimConfig, simulate
 
@@ -164,11 +164,13 @@ def test_a_drive_with_late_and_early_stamps_calibrates_its_time_offsets(
             true = drive.truth["lasers"][laser][key]
             assert abs(data["lasers"][laser][key] - true) < 0.002, (laser, key)
     # evaluate places the scans with the calibration's offsets: the same map, the same I(m)
+    # (of the log as written: its stamps in nanoseconds move a cell border now and then)
     calibration = Calibration.from_dict(data, "calibration.json")
     settings = settings_for("default", load_robot_config(robot), {})
-    again = evaluate_params(shifted(drive), calibration, settings)
+    written = read_session(log)
+    again = evaluate_params(written, calibration, settings)
     assert again.map_information == pytest.approx(data["map_information"], rel=1e-9)
     without = replace(calibration, lasers={j: replace(p, time_offset=0.0)
                                            for j, p in calibration.lasers.items()})  # fmt: skip
-    assert (evaluate_params(shifted(drive), without, settings).map_information
+    assert (evaluate_params(written, without, settings).map_information
             < again.map_information)  # fmt: skip

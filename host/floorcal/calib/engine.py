@@ -678,8 +678,9 @@ def evaluate_params(
 ) -> CalibrationResult:
     """The map and I(m) of ``session`` built with fixed parameters (no optimisation)."""
     start = time.perf_counter()
+    # The map of report_problem: its step exactly, not the search's bounds on scan counts.
     report = replace(settings, scan_step=REPORT_SCAN_STEP, scan_offset=0, beam_step=1,
-                     projection="rays")  # the map of report_problem  # fmt: skip
+                     projection="rays", search_scans=0, search_max_scans=0)  # fmt: skip
     problem = build_problem(session, _fixed_config(calibration), report)
     x = problem.space.vector(calibration)
     objective = MapObjective(problem, threads=settings.threads)
