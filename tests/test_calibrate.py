@@ -243,7 +243,8 @@ def test_a_subset_equals_a_problem_built_with_its_settings(drive: Session) -> No
     from dataclasses import fields
 
     robot = load_robot_config(None)
-    settings = settings_for("default", robot, {"search_scans": 0, "search_max_scans": 0})  # as given
+    # The steps as given: no bounds on the search's scan counts.
+    settings = settings_for("default", robot, {"search_scans": 0, "search_max_scans": 0})
     problem = build_problem(drive, robot, settings)
     for change in ({"scan_step": 5}, {"scan_step": 10, "scan_offset": 5}, {"beam_step": 1}):
         with warnings.catch_warnings():
