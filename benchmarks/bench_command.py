@@ -39,7 +39,8 @@ from pathlib import Path
 DRIVER = r"""
 import json, resource, sys, time
 start = time.perf_counter()
-from floorcal.cli import calibrate
+import floorcal.sim
+from floorcal.cli import calibrate, demo
 from floorcal.cli.main import main
 from floorcal.log import mcap_io
 phases = {"start-up and imports": time.perf_counter() - start}
@@ -55,7 +56,13 @@ def timed(owner, attr, label):
     setattr(owner, attr, wrapper)
 
 timed(mcap_io, "read_session", "reading the log")
+timed(floorcal.sim, "simulate", "simulating the drive")
 timed(calibrate, "write_results", "writing results")
+timed(demo, "write_results", "writing results")
+if sys.argv[1] == "demo":
+    from floorcal.classify.runtime import LogClassifier
+    timed(LogClassifier, "classify_session", "classifying the floors")
+    timed(mcap_io, "write_session", "writing the log")
 code = main(sys.argv[1:])
 phases["in the interpreter"] = time.perf_counter() - start
 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
@@ -96,8 +103,10 @@ def measure(name: str, command: list[str], out: Path, runs: int) -> dict[str, fl
         stages = json.loads((out / "calibration.json").read_text())["stage_seconds"]
         row = {"start-up and imports": wall - phases["in the interpreter"]
                + phases["start-up and imports"]}  # fmt: skip
-        if "reading the log" in phases:
-            row["reading the log"] = phases["reading the log"]
+        for key in ("simulating the drive", "classifying the floors", "writing the log",
+                    "reading the log"):  # fmt: skip
+            if key in phases:
+                row[key] = phases[key]
         row.update({f"fit: {stage}": seconds for stage, seconds in stages.items()})
         row["writing results"] = phases["writing results"]
         row["other"] = wall - sum(row.values())
