@@ -153,8 +153,7 @@ class WindowedSplat(ScanGeometry):
 
     Such an objective is ``sum_w a_w / sum_w n_w`` over the windows w, with n_w the points
     that landed in window w: a subclass's kernel fills the window sums (a_w, n_w) of every
-    candidate (:meth:`window_sums`), and the value of any set of windows, the whole drive
-    or all but a stretch of it (the spread's jackknife), follows from them
+    candidate (:meth:`window_sums`), and the value follows from them
     (:func:`windows_value`). The beams are kept as their end points in their laser's frame
     in float32 (a tenth of a micrometre at 6 m; 8 bytes a beam, where range, cosine and
     sine took 24): an evaluation streams them once per window.
@@ -206,11 +205,8 @@ class WindowedSplat(ScanGeometry):
         return windows_value(self.window_sums(xs))
 
 
-def windows_value(sums: np.ndarray, keep: np.ndarray | None = None) -> np.ndarray:
-    """``sum_w a_w / sum_w n_w`` over the windows ``keep`` (a mask of W; all when None) of
-    window sums (..., W, 2); 0 where no point landed."""
-    if keep is not None:
-        sums = sums[..., keep, :]
+def windows_value(sums: np.ndarray) -> np.ndarray:
+    """``sum_w a_w / sum_w n_w`` of window sums (..., W, 2); 0 where no point landed."""
     a = sums[..., 0].sum(axis=-1)
     n = sums[..., 1].sum(axis=-1)
     return np.divide(a, n, out=np.zeros_like(a), where=n > 0)
