@@ -11,8 +11,9 @@ with each preset and print, against the simulator's truth (floorcal.truth):
 then, per preset over all sessions, the fraction of parameter errors within 1x and 2x
 their reported ±, and the consistency S(i) (eq. 10) between two seeds of one world.
 
-Targets (default preset): gap >= 0 on every session; worst wheel error <= 0.15 %, laser
-x/y <= 2 mm; at least 90 % of errors within 2x their ±, at most 99 % within 1x.
+Targets (default preset): gap >= 0 on every session; worst wheel error <= 0.10 %, laser
+x/y <= 0.3 mm; errors within 1x / 2x their ± at least 68 % / 90 % and at most 99 % / 100 %,
+the median error / ± between 0.5 and 1.
 Run: python benchmarks/bench_calibration.py [--worlds paper_room l_office]
      [--seeds 1 2 3 4 5] [--runs default paper]
 """
@@ -123,8 +124,8 @@ def main() -> None:
         xy = max(abs(e) for m in ms for _, e, _, u, _ in m["rows"] if u == "mm")
         print(f"\n{run} over {len(ms)} sessions: worst wheel error {wheel:.3f} %, laser x/y "
               f"{xy:.2f} mm; optimality gap min {100 * min(gaps):+.3f} % of the truth's value; "
-              f"errors within 1x their ± {np.mean(z <= 1):.1%}, within 2x {np.mean(z <= 2):.1%} "
-              f"({z.size} determined parameters); median wall "
+              f"errors within 1x their ± {np.mean(z <= 1):.1%}, within 2x {np.mean(z <= 2):.1%}, "
+              f"median error / ± {np.median(z):.2f} ({z.size} determined parameters); median wall "
               f"{np.median([m['wall'] for m in ms]):.1f} s")  # fmt: skip
         for world in args.worlds:
             seeds = sorted(s for w, s in results[run] if w == world)

@@ -6,9 +6,10 @@ the objective over the parameter box with SPSO-2011 in the unit cube (each
 parameter scaled by its bounds, so the swarm's isotropic moves treat every
 parameter alike), then :meth:`Calibrator._refine` runs CMA-ES from the swarm's
 best over more scans (pycma, Hansen's implementation, with its default bound
-handling). :meth:`Calibrator._spread` gives the spread of every
-parameter: from independent restarts, from split halves of the refinement's
-scans, or from the swarm's personal bests.
+handling) until it stalls. :meth:`Calibrator._spread` gives the spread of every
+parameter: from the balanced half-sample jackknife over stretches of the drive
+(:meth:`Calibrator._block_spread`), from independent restarts, or from the swarm's
+personal bests. Every stage's wall time is in the result's ``seconds``.
 """
 
 from __future__ import annotations
@@ -600,11 +601,12 @@ class Calibrator:
         return history
 
 
-STALL_EVALUATIONS = 400
-STALL_RISE = 1e-6
+STALL_EVALUATIONS = 300
+STALL_RISE = 1e-5
 """A refinement whose best rose by less than this fraction over its last STALL_EVALUATIONS
-evaluations stops: on the simulated sessions its results moved by less than 0.001 % after
-that (docs/calibration.md, "Speed")."""
+evaluations stops: on the ten simulated sessions no session's worst wheel error moved by
+more than 0.005 % against running on to the budget or a 1e-6 rise (docs/calibration.md,
+"Speed of the default preset")."""
 
 
 def _stalled(trace: list[TracePoint]) -> bool:
