@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -495,7 +495,10 @@ class Calibrator:
         used = 0
         best_u, best = start, -math.inf
         trace: list[TracePoint] = []
-        while used + es.popsize <= evaluations and not es.stop() and not _stalled(trace):
+        stalls = stage == "refine"  # the jackknife's short runs use their whole budget
+        while used + es.popsize <= evaluations and not es.stop():
+            if stalls and _stalled(trace):
+                break
             samples = np.array(es.ask())
             candidates = to_unit(samples)
             values = np.asarray(objective(space.from_unit(candidates)), dtype=np.float64)
@@ -610,8 +613,8 @@ more than 0.005 % against running on to the budget or a 1e-6 rise (docs/calibrat
 
 
 def _stalled(trace: list[TracePoint]) -> bool:
-    """Whether the refinement of ``trace`` (its iterations so far) has stalled."""
-    if not trace or trace[0].stage != "refine":
+    """Whether the CMA-ES run of ``trace`` (its iterations so far) has stalled."""
+    if not trace:
         return False
     last = trace[-1]
     if last.evaluations - trace[0].evaluations < STALL_EVALUATIONS:
@@ -680,10 +683,7 @@ def evaluate_params(
 ) -> CalibrationResult:
     """The map and I(m) of ``session`` built with fixed parameters (no optimisation)."""
     start = time.perf_counter()
-    # The map of report_problem: its step exactly, not the search's bounds on scan counts.
-    report = replace(settings, scan_step=REPORT_SCAN_STEP, scan_offset=0, beam_step=1,
-                     projection="rays", search_scans=0, search_max_scans=0)  # fmt: skip
-    problem = build_problem(session, _fixed_config(calibration), report)
+    problem = report_problem(build_problem(session, _fixed_config(calibration), settings))
     x = problem.space.vector(calibration)
     objective = MapObjective(problem, threads=settings.threads)
     counts = objective.map(x)

@@ -166,7 +166,6 @@ class WindowedSplat(ScanGeometry):
         self._width = int(math.ceil(spec.width * spec.resolution / resolution)) + 2
         self._height = int(math.ceil(spec.height * spec.resolution / resolution)) + 2
         self.edges = problem.window_edges(problem.settings.window_turn)
-        self.window_start, self.window_end = self.edges[:-2], self.edges[2:]
         sc = problem.scans
         self._end_x = (sc.ranges * sc.cos_a).astype(np.float32)
         self._end_y = (sc.ranges * sc.sin_a).astype(np.float32)
@@ -175,7 +174,17 @@ class WindowedSplat(ScanGeometry):
 
     @property
     def windows(self) -> int:
-        return len(self.window_start)
+        return len(self.edges) - 2
+
+    @property
+    def window_start(self) -> np.ndarray:
+        """First scan of every window (window w is halves w and w + 1 of ``edges``)."""
+        return self.edges[:-2]
+
+    @property
+    def window_end(self) -> np.ndarray:
+        """End (exclusive) of every window's scans."""
+        return self.edges[2:]
 
     def beam_args(self) -> tuple:
         """The scans' beams and the windows' half edges: what the kernels take after the
