@@ -4,6 +4,8 @@ nominal parameters, scan minimums and parameters fixed by the config."""
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 import warnings
 from dataclasses import replace
 from pathlib import Path
@@ -299,6 +301,13 @@ def test_short_logs_keep_enough_scans() -> None:
     assert scan_step_for(rows, 40, 80) == 9  # type: ignore[arg-type]
     assert scan_step_for(rows, 5, 700) == 1  # type: ignore[arg-type]
     assert scan_step_for(rows, 5, 100) == 5  # type: ignore[arg-type]
+    # The finest step holds however short the log; it never makes a step coarser.
+    assert scan_step_for(rows, 10, 350, finest=2) == 2  # type: ignore[arg-type]
+    assert scan_step_for(rows, 10, 700, finest=2) == 2  # type: ignore[arg-type]
+    assert scan_step_for(rows, 10, 300, finest=2) == 2  # type: ignore[arg-type]
+    assert scan_step_for(rows, 1, 350, finest=2) == 1  # type: ignore[arg-type]
+    # A long log: at most ``at_most`` of any laser.
+    assert scan_step_for(rows, 5, 0, 100) == 9  # type: ignore[arg-type]
 
 
 def test_a_floor_seen_in_few_stretches_of_the_drive_is_not_determined(drive: Session) -> None:
@@ -314,3 +323,20 @@ def test_a_floor_seen_in_few_stretches_of_the_drive_is_not_determined(drive: Ses
     assert result.determination["laser1.x"].blocks >= 3
     assert any(m.startswith("carpet1.left_radius is not determined")
                and f"seen in only {d.blocks} of the stretches" in m for m in said)  # fmt: skip
+
+
+def test_pycma_is_imported_without_scipy_stats_and_pyplot() -> None:
+    """The refinement's import of pycma leaves out the 0.5 s of modules it does not use, and
+    leaves them importable for everyone else (a fresh interpreter: this one has them)."""
+    code = (
+        "import sys\n"
+        "from floorcal.calib.engine import _import_cma\n"
+        "cma = _import_cma()\n"
+        "assert cma.CMAEvolutionStrategy\n"
+        "assert 'scipy.stats' not in sys.modules and 'matplotlib.pyplot' not in sys.modules\n"
+        "import scipy.stats, matplotlib.pyplot\n"
+        "assert scipy.stats.kendalltau and _import_cma() is cma\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert done.stderr == ""

@@ -107,6 +107,7 @@ class CalibrationSettings:
     refine_scans: int = 0  # at least this many per laser in the refinement (0: its step)
     search_max_scans: int = 0  # at most this many scans of any laser in the search (0: any)
     refine_max_scans: int = 0  # at most this many of any laser in the refinement (0: any)
+    refine_min_scan_step: int = 1  # refinement: every n-th scan at the most often (a short log)
     refine_sigma: float = 0.05  # CMA-ES initial step, as a fraction of each bound range
     spread_evaluations: int = 0  # per half-sample of the jackknife spread (refinement only)
     spread_blocks: int = 8  # stretches of the drive the jackknife's half-samples are of
@@ -136,6 +137,7 @@ class CalibrationSettings:
             "restarts",
             "virtual_beams",
             "refine_scan_step",
+            "refine_min_scan_step",
         ):
             if getattr(self, key) < 1:
                 raise bad(key, "must be 1 or more")
@@ -182,8 +184,8 @@ PRESETS: dict[str, CalibrationSettings] = {
     # as the fitness, no refinement.
     "paper": CalibrationSettings(),
     # Measured best (docs/calibration.md): the swarm on crispness over every 40th scan
-    # (80-160 a laser), CMA-ES refinement over every 10th (350-700 a laser), every 2nd
-    # beam, the balanced half-sample jackknife's spread.
+    # (80-160 a laser), CMA-ES refinement over every 10th (350-700 a laser, never more
+    # often than every 2nd), every 2nd beam, the balanced half-sample jackknife's spread.
     "default": CalibrationSettings(
         objective="crispness",
         projection="rays",
@@ -200,6 +202,7 @@ PRESETS: dict[str, CalibrationSettings] = {
         refine_scans=350,
         search_max_scans=160,
         refine_max_scans=700,
+        refine_min_scan_step=2,
     ),
 }
 DEFAULT_PRESET = "default"

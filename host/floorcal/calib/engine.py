@@ -15,7 +15,9 @@ personal bests. Every stage's wall time is in the result's ``seconds``.
 from __future__ import annotations
 
 import math
+import sys
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -28,7 +30,13 @@ from floorcal.calib.objective import MapObjective
 from floorcal.calib.observability import summarise_motion
 from floorcal.calib.odometry import integrate
 from floorcal.calib.params import TIME_OFFSET, Calibration, ParamsError
-from floorcal.calib.problem import AT_BOUND_FRACTION, ParameterSpace, Problem, build_problem
+from floorcal.calib.problem import (
+    AT_BOUND_FRACTION,
+    ParameterSpace,
+    Problem,
+    build_problem,
+    scan_step_for,
+)
 from floorcal.calib.spso import SPSO2011, GenerationStats
 from floorcal.calib.thinness import ThinnessObjective
 from floorcal.log.session import Session
@@ -163,7 +171,10 @@ class CalibrationResult:
         return {"floors": floors, "lasers": lasers}
 
 
+# The reported map: every 5th scan, less often past 700 scans of a laser (a 350 s drive
+# at 10 Hz), so that a long drive's map costs no more than that (1,400 s: 3.4 s before).
 REPORT_SCAN_STEP = 5
+REPORT_MAX_SCANS = 700
 """The map every reported I(m) is of, whatever the preset: every 5th scan of each laser,
 every beam, each traced from its own laser (``rays``), on the settings' grid."""
 
@@ -180,9 +191,10 @@ HISTORY_MAPS = 8  # history entries (evenly spaced, and the last) whose I(m) is 
 
 
 def report_problem(problem: Problem) -> Problem:
-    """The problem of the map every reported I(m) and picture is of (:data:`REPORT_SCAN_STEP`)."""
-    return problem.subset(scan_step=REPORT_SCAN_STEP, scan_offset=0, beam_step=1,
-                          projection="rays")  # fmt: skip
+    """The problem of the map every reported I(m) and picture is of (:data:`REPORT_SCAN_STEP`,
+    :data:`REPORT_MAX_SCANS`)."""
+    step = scan_step_for(problem.laser_rows, REPORT_SCAN_STEP, 0, REPORT_MAX_SCANS)
+    return problem.subset(scan_step=step, scan_offset=0, beam_step=1, projection="rays")
 
 
 @dataclass(frozen=True)
@@ -469,7 +481,7 @@ class Calibrator:
         (``A A^T = shape``), points outside the cube evaluated at their nearest point
         inside it. Its result has the run's last covariance as its ``shape``.
         """
-        import cma  # 1 s of imports (scipy.stats, pyplot): only when a calibration refines
+        cma = _import_cma()
 
         rng = np.random.default_rng(seed)
         start = np.clip(u0, 0.0, 1.0)
@@ -622,6 +634,32 @@ def _stalled(trace: list[TracePoint]) -> bool:
     back = next(t for t in reversed(trace)
                 if last.evaluations - t.evaluations >= STALL_EVALUATIONS)  # fmt: skip
     return last.best - back.best < STALL_RISE * abs(last.best)
+
+
+# What pycma imports for features the refinement does not use: scipy.stats for its
+# surrogate models' rank correlation, pyplot for its plots. Both are optional to it (a
+# pure-Python rank correlation, no cma.plot) and cost 0.5 s of every refining command.
+_CMA_UNUSED = ("scipy.stats", "matplotlib.pyplot")
+
+
+def _import_cma() -> Any:
+    """pycma, imported without what it does not need here: only when a calibration refines,
+    and without scipy.stats and pyplot unless something else imported them already. The
+    block lasts for the import only; they stay importable for everyone else."""
+    if "cma" in sys.modules:
+        return sys.modules["cma"]
+    blocked = [name for name in _CMA_UNUSED if name not in sys.modules]
+    for name in blocked:
+        sys.modules[name] = None  # type: ignore[assignment]  # import raises ImportError
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # "Could not import matplotlib.pyplot"
+            import cma
+    finally:
+        for name in blocked:
+            if sys.modules.get(name, ...) is None:
+                del sys.modules[name]
+    return cma
 
 
 def half_samples(blocks: int) -> np.ndarray:

@@ -215,11 +215,12 @@ class Problem:
 
     def refinement(self) -> Problem:
         """The refinement stage's problem: every ``refine_scan_step``-th scan, or more
-        often for at least ``refine_scans`` scans of every laser, or less often for at
-        most ``refine_max_scans`` of any."""
+        often (down to every ``refine_min_scan_step``-th) for at least ``refine_scans``
+        scans of every laser, or less often for at most ``refine_max_scans`` of any."""
         s = self.settings
         return self.subset(scan_step=scan_step_for(self.laser_rows, s.refine_scan_step,
-                                                   s.refine_scans, s.refine_max_scans))
+                                                   s.refine_scans, s.refine_max_scans,
+                                                   s.refine_min_scan_step))
 
     def time_blocks(self, blocks: int) -> list[np.ndarray]:
         """Masks (S,) of ``blocks`` consecutive stretches of the drive with equal numbers
@@ -415,15 +416,15 @@ def build_problem(
 
 
 def scan_step_for(
-    rows: tuple[_LaserRows, ...], step: int, at_least: int, at_most: int = 0
+    rows: tuple[_LaserRows, ...], step: int, at_least: int, at_most: int = 0, finest: int = 1
 ) -> int:
     """``step``, made smaller where needed for ``at_least`` scans of every laser (0: no
-    minimum), so that a short log keeps enough scans to constrain its parameters; then
-    larger where needed for at most ``at_most`` scans of any laser (0: no maximum), so
-    that a long log costs no more than that a stage."""
+    minimum) but not below ``finest``, so that a short log keeps enough scans to
+    constrain its parameters; then larger where needed for at most ``at_most`` scans of
+    any laser (0: no maximum), so that a long log costs no more than that a stage."""
     if at_least > 0:
         fewest = min(len(r.inside) for r in rows)
-        step = max(1, min(step, fewest // at_least))
+        step = max(min(finest, step), min(step, fewest // at_least))
     if at_most > 0:
         most = max(len(r.inside) for r in rows)
         step = max(step, -(-most // at_most))
