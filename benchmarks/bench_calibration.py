@@ -31,9 +31,10 @@ import numpy as np
 
 from floorcal.calib.config import load_robot_config, settings_for
 from floorcal.calib.engine import CalibrationResult, Calibrator
-from floorcal.calib.params import Calibration, truth_of
+from floorcal.calib.params import truth_of
 from floorcal.cli.compare import consistency
 from floorcal.log.mcap_io import read_session, write_session
+from floorcal.robot.calibration import Calibration
 from floorcal.sim.simulate import SimConfig, simulate
 from floorcal.sim.world import builtin_world_path, load_world
 

@@ -44,7 +44,7 @@ import numpy as np
 
 from floorcal.calib.config import load_robot_config, settings_for
 from floorcal.calib.engine import Calibrator, evaluate_params
-from floorcal.calib.params import Calibration, read_calibration, truth_of
+from floorcal.calib.params import truth_of
 from floorcal.calib.problem import session_wheel_increments
 from floorcal.calib.report import FIGSIZE, calibration_json, json_text, png_bytes
 from floorcal.classify import DEFAULT_MODEL
@@ -53,6 +53,7 @@ from floorcal.cli.evaluate import relabel_floor_classes
 from floorcal.log.session import FloorClasses, Session
 from floorcal.odometry import DecisionLag, FloorAwareOdometry, decision_lag, session_odometry
 from floorcal.odometry.offline import OdometryRun
+from floorcal.robot.calibration import Calibration, read_calibration
 from floorcal.sim.simulate import SimConfig, SimResult, simulate_detailed
 
 PRESET = "default"

@@ -14,12 +14,12 @@ import pytest
 
 from floorcal.calib.config import PRESETS, ConfigError, load_robot_config, settings_for
 from floorcal.calib.engine import Calibrator, evaluate_params
-from floorcal.calib.params import Calibration
 from floorcal.calib.problem import CalibrationWarning, ProblemError, build_problem
 from floorcal.cli.compare import consistency
 from floorcal.cli.main import main
 from floorcal.log.mcap_io import write_session
 from floorcal.log.session import Session, WheelData
+from floorcal.robot.calibration import Calibration
 from floorcal.sim import SimConfig, simulate
 
 FAST = {"generations": 4, "swarm_size": 10, "refine_evaluations": 60, "spread_evaluations": 30}

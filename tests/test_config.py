@@ -88,7 +88,7 @@ def test_the_two_floor_example_holds_the_simulated_truth() -> None:
 
     config = parse_robot_config(yaml.safe_load(yaml_blocks(DOC.read_text())[0]), "example")
     for floor in ("carpet1", "blue_rubber"):
-        truth = DEFAULT_FLOORS[floor].as_dict()
+        truth = DEFAULT_FLOORS[floor].to_dict()
         for key, (lo, hi) in config.wheel_bounds(floor).items():
             assert lo <= truth[key] <= hi, (floor, key)
     for mount in DEFAULT_LASERS:

@@ -4,7 +4,7 @@ The C decision (firmware/lib/floorclass/svm.c) is compiled on the host with
 strict warnings and run on the default model's generated header, on feature
 vectors of a simulated drive over each of the six floors and on 10,000 random
 points in the model's feature range (the scaler's mean +- 3 standard
-deviations); its labels must equal onnxruntime's (see tests/test_svm_c.py for
+deviations); its labels must equal onnxruntime's (see tests/oracles.py for
 the margin policy; the host build's pair scores are onnxruntime's to the bit).
 """
 
@@ -16,22 +16,18 @@ import numpy as np
 import onnx
 import pytest
 
+from cbuild import HAVE_GCC, HAVE_SIMAVR, N_AVR_POINTS, svm_classify_avr, svm_classify_host
 from floorcal.classify.cexport import header_from_onnx
 from floorcal.classify.dataset import load_dataset
 from floorcal.classify.onnx_model import OnnxFloorClassifier
 from floorcal.classify.svm_params import read_svm_params
 from floorcal.log.mcap_io import write_session
 from floorcal.sim import MATERIAL_NAMES, SimConfig, simulate, single_floor_world
-from test_svm_c import (
-    HAVE_GCC,
-    HAVE_SIMAVR,
+from oracles import (
     MARGIN_EPS,
     MAX_NEAR_FRACTION,
-    N_AVR_POINTS,
-    _avr_classify,
-    _host_classify,
-    _near,
-    _ort_labels_and_scores,
+    near_boundary,
+    ort_labels_and_scores,
     pair_scale,
 )
 
@@ -81,8 +77,10 @@ def test_c_labels_equal_onnxruntime_on_a_drive_and_random_points(
 ) -> None:
     model, x = _default_model_points(drive_vectors)
     params = read_svm_params(model)
-    labels, scores = _ort_labels_and_scores(model, x)
-    index, sums = _host_classify(HEADER.read_text(encoding="utf-8"), x, tmp_path, float_acc=False)
+    labels, scores = ort_labels_and_scores(model, x)
+    index, sums = svm_classify_host(
+        HEADER.read_text(encoding="utf-8"), x, tmp_path, float_acc=False
+    )
     # The model's label output is the class id (position in floorcal.labels).
     names = params.class_ids if labels.dtype.kind in "iu" else params.labels
     assert np.array_equal(np.array(names)[index], labels)
@@ -106,9 +104,9 @@ def _check_float_build(
 ) -> None:
     """Float arithmetic may relabel only points within MARGIN_EPS of a tie; those are few."""
     params = read_svm_params(model)
-    labels, scores = _ort_labels_and_scores(model, x)
+    labels, scores = ort_labels_and_scores(model, x)
     scale = pair_scale(model, x)
-    near = _near(scores, scale)
+    near = near_boundary(scores, scale)
     names = params.class_ids if labels.dtype.kind in "iu" else params.labels
     differ = np.array(names)[index] != labels
     assert not (differ & ~near).any()
@@ -118,7 +116,7 @@ def _check_float_build(
 
 def test_float_accumulator_agrees_except_at_ties(drive_vectors: np.ndarray, tmp_path: Path) -> None:
     model, x = _default_model_points(drive_vectors)
-    index, sums = _host_classify(HEADER.read_text(encoding="utf-8"), x, tmp_path, float_acc=True)
+    index, sums = svm_classify_host(HEADER.read_text(encoding="utf-8"), x, tmp_path, float_acc=True)
     _check_float_build(model, x, index, sums)
 
 
@@ -129,5 +127,5 @@ def test_avr_build_of_the_default_model_in_simavr(
     model, x = _default_model_points(drive_vectors)
     pick = np.random.default_rng(2).choice(len(x), N_AVR_POINTS, replace=False)
     x = x[np.sort(pick)]
-    index, sums = _avr_classify(HEADER.read_text(encoding="utf-8"), x, tmp_path)
+    index, sums = svm_classify_avr(HEADER.read_text(encoding="utf-8"), x, tmp_path)
     _check_float_build(model, x, index, sums)

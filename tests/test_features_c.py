@@ -3,7 +3,8 @@
 The shared vectors in tests/data/feature_vectors.json (inputs and every
 definition's outputs as float32 bit patterns, edge cases included: zero clear,
 clear below 1 Hz, subnormal, huge and overflowing values) are generated from
-Python and checked against the C compiled on the host with gcc, bit for bit.
+Python and checked against the C compiled on the host with gcc, bit for bit
+(the drivers: tests/c/features_host.c, and features_avr.c for the AVR build).
 Regenerate them (only when a definition changes) with
 ``PYTHONPATH=host .venv/bin/python tests/test_features_c.py``.
 
@@ -28,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cbuild import FIRMWARE, build_c
+from cbuild import FIRMWARE, TEST_C, build_c, host_assembly, run_avr, write_points_header
 from floorcal.classify.features import FEATURE_SETS, feature_count, features
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -37,67 +38,6 @@ MAX_LOG_ULP = 2
 LOG_FEATURE = ("rgb/clear+logclear", 3)  # the one column computed with ln
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
-
-C_NAMES = {
-    "rgb": "fc_features_rgb",
-    "rgbc": "fc_features_rgbc",
-    "rgb/clear": "fc_features_rgb_over_clear",
-    "chromaticity": "fc_features_chromaticity",
-    "rgb/clear+clear": "fc_features_rgb_over_clear_clear",
-    "rgb/clear+logclear": "fc_features_rgb_over_clear_logclear",
-}
-
-FUNCTIONS_TABLE = r"""
-/* The six definitions' functions, in FEATURE_SETS order. */
-typedef uint8_t (*fn_t)(const float *, float *);
-static const fn_t fns[6] = {
-    fc_features_rgb, fc_features_rgbc, fc_features_rgb_over_clear,
-    fc_features_chromaticity, fc_features_rgb_over_clear_clear,
-    fc_features_rgb_over_clear_logclear};
-"""
-
-DRIVER = r"""
-#include <stdint.h>
-#include <stdio.h>
-#include <string.h>
-#include "fc_features.h"
-
-/* stdin: lines of four float bit patterns (hex); stdout per line, for each of
- * the six definitions in FEATURE_SETS order (via fc_features_compute and via
- * the direct function, which must agree), the features' bit patterns. */
-static const char *const names[6] = {
-    FC_FEATURES_RGB, FC_FEATURES_RGBC, FC_FEATURES_RGB_OVER_CLEAR,
-    FC_FEATURES_CHROMATICITY, FC_FEATURES_RGB_OVER_CLEAR_CLEAR,
-    FC_FEATURES_RGB_OVER_CLEAR_LOGCLEAR};
-@FUNCTIONS_TABLE@
-
-int main(void)
-{
-    unsigned long bits[4];
-    while (scanf("%lx %lx %lx %lx", &bits[0], &bits[1], &bits[2], &bits[3]) == 4) {
-        float x[4];
-        unsigned k, d;
-        for (k = 0; k < 4; ++k) {
-            uint32_t b = (uint32_t)bits[k];
-            memcpy(&x[k], &b, 4);
-        }
-        for (d = 0; d < 6; ++d) {
-            float a[FC_FEATURES_MAX], b[FC_FEATURES_MAX];
-            uint8_t n = fc_features_compute(names[d], x, a);
-            if (fns[d](x, b) != n || memcmp(a, b, n * sizeof(float)) != 0) {
-                return 3;
-            }
-            for (k = 0; k < n; ++k) {
-                uint32_t o;
-                memcpy(&o, &a[k], 4);
-                printf("%s%08lx", (d || k) ? " " : "", (unsigned long)o);
-            }
-        }
-        printf("\n");
-    }
-    return 0;
-}
-""".replace("@FUNCTIONS_TABLE@", FUNCTIONS_TABLE)
 
 
 def make_inputs() -> np.ndarray:
@@ -163,9 +103,8 @@ def vectors() -> dict:
 
 @pytest.fixture(scope="module")
 def driver(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    tmp = tmp_path_factory.mktemp("features")
-    (tmp / "driver.c").write_text(DRIVER, encoding="utf-8")
-    return build_c(tmp / "driver", [tmp / "driver.c", FIRMWARE / "features.c"])
+    exe = tmp_path_factory.mktemp("features") / "driver"
+    return build_c(exe, [TEST_C / "features_host.c", FIRMWARE / "features.c"])
 
 
 def _run_c(driver: Path, x_bits: np.ndarray) -> dict[str, np.ndarray]:
@@ -231,52 +170,6 @@ def test_logf_against_numpy_log(driver: Path) -> None:
     assert ulp.max() <= MAX_LOG_ULP
 
 
-AVR_DRIVER = r"""
-#include <stdint.h>
-#include <string.h>
-#include <avr/interrupt.h>
-#include <avr/io.h>
-#include <avr/pgmspace.h>
-#include <avr/sleep.h>
-#include "fc_features.h"
-#include "points.h"
-#include "avr_uart_print.h"
-
-@FUNCTIONS_TABLE@
-
-int main(void)
-{
-    uint16_t i;
-    uint8_t d;
-    uint8_t k;
-
-    UBRR0 = 0u;
-    UCSR0B = (uint8_t)(1u << TXEN0);
-    for (i = 0u; i < N_POINTS; ++i) {
-        float x[4];
-        float o[FC_FEATURES_MAX];
-        for (k = 0u; k < 4u; ++k) {
-            uint32_t b = pgm_read_dword(&points[i][k]);
-            memcpy(&x[k], &b, sizeof b);
-        }
-        put('R');
-        for (d = 0u; d < 6u; ++d) {
-            uint8_t n = fns[d](x, o);
-            for (k = 0u; k < n; ++k) {
-                uint32_t b;
-                memcpy(&b, &o[k], sizeof b);
-                put(' ');
-                put_hex32(b);
-            }
-        }
-        put('\n');
-    }
-    finish();
-    return 0;
-}
-""".replace("@FUNCTIONS_TABLE@", FUNCTIONS_TABLE)
-
-
 @pytest.mark.skipif(
     shutil.which("avr-gcc") is None or shutil.which("simavr") is None,
     reason="avr-gcc or simavr not installed",
@@ -284,25 +177,16 @@ int main(void)
 def test_avr_build_equals_python_in_simavr(vectors: dict, tmp_path: Path) -> None:
     """avr-gcc -Os and avr-libc, run in simavr: measured bit-identical to Python except
     ln, where avr-libc's logf differed from numpy in 10 of the 616 sets, by at most 2 ulp."""
-    rows = ",\n".join("{" + ", ".join(f"0x{v}UL" for v in row) + "}" for row in vectors["inputs"])
-    (tmp_path / "points.h").write_text(
-        f"#define N_POINTS {len(vectors['inputs'])}u\n"
-        f"static const uint32_t points[N_POINTS][4] PROGMEM = {{\n{rows}\n}};\n",
-        encoding="utf-8",
-    )
-    (tmp_path / "main.c").write_text(AVR_DRIVER, encoding="utf-8")
+    write_points_header(tmp_path / "points.h", _bits(vectors["inputs"]))
     elf = build_c(
         tmp_path / "features.elf",
-        [tmp_path / "main.c", FIRMWARE / "features.c"],
+        [TEST_C / "features_avr.c", FIRMWARE / "features.c"],
         avr=True,
         includes=[tmp_path],
     )
-    run = subprocess.run(
-        ["simavr", "-m", "atmega328p", "-f", "16000000", str(elf)],
-        capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
-    found = re.findall(r"R((?: [0-9a-f]{8})+)", run.stdout + run.stderr)
-    assert len(found) == len(vectors["inputs"]), run.stderr[-500:]
+    output = run_avr(elf)
+    found = re.findall(r"R((?: [0-9a-f]{8})+)", output)
+    assert len(found) == len(vectors["inputs"]), output[-500:]
     got = np.array([[int(t, 16) for t in row.split()] for row in found], dtype=np.uint32)
     start = 0
     for name in FEATURE_SETS:
@@ -321,18 +205,7 @@ def test_avr_build_equals_python_in_simavr(vectors: dict, tmp_path: Path) -> Non
 
 def test_the_firmware_selects_the_definition_at_compile_time(tmp_path: Path) -> None:
     """With a literal name and -O2 the dispatcher folds to one call: no strcmp is left."""
-    src = tmp_path / "one.c"
-    src.write_text(
-        '#include "fc_features.h"\n'
-        "uint8_t pick(const float *x, float *out);\n"
-        "uint8_t pick(const float *x, float *out)\n"
-        "{ return fc_features_compute(FC_FEATURES_RGB_OVER_CLEAR_CLEAR, x, out); }\n",
-        encoding="utf-8",
-    )
-    asm = subprocess.run(
-        ["gcc", "-std=c99", "-O2", "-S", "-o", "-", f"-I{FIRMWARE}", str(src)],
-        capture_output=True, text=True, check=True,
-    ).stdout  # fmt: skip
+    asm = host_assembly(TEST_C / "features_select.c")
     assert "strcmp" not in asm
     assert "fc_features_rgb_over_clear_clear" in asm
     assert "fc_features_rgb_over_clear_logclear" not in asm

@@ -11,12 +11,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from floorcal.calib.odometry import integrate
-from floorcal.calib.params import Calibration, ParamsError, WheelParams, truth_of
+from floorcal.calib.params import truth_of
 from floorcal.calib.problem import session_wheel_increments
 from floorcal.log.session import FloorClasses, Session, WheelData
 from floorcal.odometry import FloorAwareOdometry, OdometryError, decision_lag, session_odometry
 from floorcal.odometry.offline import floor_codes
+from floorcal.robot.calibration import Calibration, ParamsError, WheelParams
+from floorcal.robot.integrator import integrate
 from floorcal.sim.simulate import SimConfig, SimResult, simulate_detailed
 
 TWO_FLOORS = Calibration(

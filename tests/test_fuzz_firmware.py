@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from test_firmware import cobs_encode, crc16
+from oracles import cobs_encode, crc16
 
 ROOT = Path(__file__).resolve().parents[1]
 FRAMES = 100_000

@@ -1,7 +1,7 @@
 """Odometry output: nav_msgs/Odometry tracks, /tf and /tf_static added to a log and written live.
 
 The messages are checked with decoders built from the STANDARD ROS 2 definitions
-written out below (an independent copy of nav_msgs/Odometry and
+written out in tests/oracles.py (an independent copy of nav_msgs/Odometry and
 tf2_msgs/TFMessage with their dependencies, as in ROS 2 Humble/Jazzy), never
 from the schema the file carries.
 """
@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 from mcap.writer import Writer as McapWriter
-from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic
+from mcap_ros2._dynamic import serialize_dynamic
 
 from conftest import T0, make_session
 from floorcal.errors import FloorcalError
@@ -34,122 +34,7 @@ from floorcal.log.schemas import (
 )
 from floorcal.log.session import OdometryTrack, Session
 from floorcal.log.stream_writer import StreamWriter
-
-SEP = "=" * 80
-
-_STD_HEADER = """# Standard metadata for higher-level stamped data types.
-builtin_interfaces/Time stamp
-
-# Transform frame with which this data is associated.
-string frame_id"""
-
-_STD_TIME = """int32 sec
-uint32 nanosec"""
-
-_STD_QUATERNION = """# This represents an orientation in free space in quaternion form.
-
-float64 x 0
-float64 y 0
-float64 z 0
-float64 w 1"""
-
-_STD_VECTOR3 = """# This represents a vector in free space.
-
-float64 x
-float64 y
-float64 z"""
-
-_STD_HEADER_DEPS = f"""{SEP}
-MSG: std_msgs/Header
-{_STD_HEADER}
-{SEP}
-MSG: builtin_interfaces/Time
-{_STD_TIME}"""
-
-STANDARD_ODOMETRY = f"""# This represents an estimate of a position and velocity in free space.
-# Includes the frame id of the pose parent.
-std_msgs/Header header
-
-# Frame id the pose points to. The twist is in this coordinate frame.
-string child_frame_id
-
-# Estimated pose that is typically relative to a fixed world frame.
-geometry_msgs/PoseWithCovariance pose
-
-# Estimated linear and angular velocity relative to child_frame_id.
-geometry_msgs/TwistWithCovariance twist
-{_STD_HEADER_DEPS}
-{SEP}
-MSG: geometry_msgs/PoseWithCovariance
-# This represents a pose in free space with uncertainty.
-
-Pose pose
-
-# Row-major representation of the 6x6 covariance matrix
-# (x, y, z, rotation about X axis, rotation about Y axis, rotation about Z axis)
-float64[36] covariance
-{SEP}
-MSG: geometry_msgs/Pose
-# A representation of pose in free space, composed of position and orientation.
-
-Point position
-Quaternion orientation
-{SEP}
-MSG: geometry_msgs/Point
-# This contains the position of a point in free space
-float64 x
-float64 y
-float64 z
-{SEP}
-MSG: geometry_msgs/Quaternion
-{_STD_QUATERNION}
-{SEP}
-MSG: geometry_msgs/TwistWithCovariance
-# This expresses velocity in free space with uncertainty.
-
-Twist twist
-
-# Row-major representation of the 6x6 covariance matrix
-float64[36] covariance
-{SEP}
-MSG: geometry_msgs/Twist
-# This expresses velocity in free space broken into its linear and angular parts.
-
-Vector3  linear
-Vector3  angular
-{SEP}
-MSG: geometry_msgs/Vector3
-{_STD_VECTOR3}
-"""
-
-STANDARD_TF_MESSAGE = f"""geometry_msgs/TransformStamped[] transforms
-{SEP}
-MSG: geometry_msgs/TransformStamped
-# This expresses a transform from coordinate frame header.frame_id
-# to the coordinate frame child_frame_id at the time of header.stamp
-
-# The frame id in the header is used as the reference frame of this transform.
-std_msgs/Header header
-
-# The frame id of the child frame to which this transform points.
-string child_frame_id
-
-# Translation and rotation in 3-dimensions of child_frame_id from header.frame_id.
-Transform transform
-{_STD_HEADER_DEPS}
-{SEP}
-MSG: geometry_msgs/Transform
-# This represents the transform between two coordinate frames in free space.
-
-Vector3 translation
-Quaternion rotation
-{SEP}
-MSG: geometry_msgs/Vector3
-{_STD_VECTOR3}
-{SEP}
-MSG: geometry_msgs/Quaternion
-{_STD_QUATERNION}
-"""
+from oracles import DECODE_ODOMETRY, DECODE_TF, SEP, STANDARD_ODOMETRY, STANDARD_TF_MESSAGE
 
 # What rosbag2 (Humble) writes for a transient-local publisher such as tf2_ros's
 # StaticTransformBroadcaster (keep_last 1, reliable, transient_local, infinite durations).
@@ -161,9 +46,6 @@ ROSBAG2_TRANSIENT_LOCAL = (
     "  liveliness_lease_duration:\n    sec: 9223372036\n    nsec: 854775807\n"
     "  avoid_ros_namespace_conventions: false"
 )
-
-DECODE_ODOMETRY = generate_dynamic(ODOMETRY, STANDARD_ODOMETRY)[ODOMETRY]
-DECODE_TF = generate_dynamic(TF_MESSAGE, STANDARD_TF_MESSAGE)[TF_MESSAGE]
 
 STATIC = [("base_link", "laser1", 0.07, -0.139, -0.8), ("base_link", "laser2", -0.1, 0.12, 2.9)]
 

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from floorcal.calib.geometry import beam_end, laser_frame
-from floorcal.calib.odometry import integrate, integrate_at, integrate_reference
+from floorcal.robot.integrator import integrate, integrate_at
+from floorcal.robot.kinematics import integrate_reference
 
 PARAMS = np.array([[0.0945, 0.0960, 2.79], [0.0962, 0.0973, 2.80]])
 
@@ -19,7 +20,8 @@ def test_compiled_matches_reference_on_random_motion() -> None:
     dphi[::97] *= 20  # a few large increments take the exact sin/cos path
     floors = (np.arange(5000) // 700) % 2
     got = integrate(dphi, floors, PARAMS)
-    ref = integrate_reference(dphi, floors, PARAMS)
+    p = PARAMS[floors]
+    ref = np.c_[integrate_reference(dphi[:, 0], dphi[:, 1], p[:, 0], p[:, 1], p[:, 2])]
     np.testing.assert_allclose(got, ref, atol=1e-10, rtol=0)
 
 

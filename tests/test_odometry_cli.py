@@ -16,7 +16,7 @@ from floorcal.log.mcap_io import read_session, write_session
 from floorcal.log.odom_io import quaternion_yaw, read_odometry
 from floorcal.odometry import FloorAwareOdometry, decision_lag, session_odometry
 from floorcal.sim.simulate import SimConfig, simulate
-from test_odom_io import DECODE_ODOMETRY, DECODE_TF
+from oracles import DECODE_ODOMETRY, DECODE_TF
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

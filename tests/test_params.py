@@ -10,18 +10,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from floorcal.calib.params import (
+from floorcal.calib.params import ParameterLayout, truth_of
+from floorcal.log.mcap_io import read_session, write_session
+from floorcal.log.session import Session
+from floorcal.robot.calibration import (
     FLOOR_KEYS,
     Calibration,
     LaserPose,
-    ParameterLayout,
     ParamsError,
     WheelParams,
     read_calibration,
-    truth_of,
 )
-from floorcal.log.mcap_io import read_session, write_session
-from floorcal.log.session import Session
 
 TWO_FLOORS = {
     "floors": {

@@ -1,7 +1,8 @@
 """The classifier's pre-processing: Python semantics, streaming = batch, and C = Python.
 
 The shared vectors in tests/data/preprocess_vectors.json are checked against
-both implementations. Regenerate them (only when the definition changes) with
+both implementations (the C through tests/c/preprocess_host.c). Regenerate them
+(only when the definition changes) with
 ``PYTHONPATH=host .venv/bin/python tests/test_preprocess.py``.
 """
 
@@ -15,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cbuild import FIRMWARE, build_c
+from cbuild import FIRMWARE, TEST_C, build_c
 from floorcal.classify.preprocess import (
     DEFAULT_STEP,
     DEFAULT_WINDOW,
@@ -198,51 +199,12 @@ def test_vectors_match_python_batch_streaming_and_definition() -> None:
             check_parameters(w, s)
 
 
-C_DRIVER = r"""
-#include <stdio.h>
-#include <stdint.h>
-#include "preprocess.h"
-
-/* stdin: n_cases, then per case "window step n x0 x1 ...";
- * stdout: per case one line "OK y0 y1 ..." or "INVALID". */
-int main(void)
-{
-    unsigned long n_cases, c;
-    if (scanf("%lu", &n_cases) != 1) {
-        return 2;
-    }
-    for (c = 0; c < n_cases; ++c) {
-        unsigned long window, step, n, i;
-        fc_pre_t pre;
-        bool ok;
-        if (scanf("%lu %lu %lu", &window, &step, &n) != 3) {
-            return 2;
-        }
-        ok = fc_pre_init(&pre, (uint8_t)window, (uint16_t)step);
-        printf(ok ? "OK" : "INVALID");
-        for (i = 0; i < n; ++i) {
-            unsigned long v;
-            uint32_t out = 0u;
-            if (scanf("%lu", &v) != 1) {
-                return 2;
-            }
-            if (fc_pre_push(&pre, (uint32_t)v, &out)) {
-                printf(" %lu", (unsigned long)out);
-            }
-        }
-        printf("\n");
-    }
-    return 0;
-}
-"""
-
-
 def _run_c(cases: list[tuple[int, int, list[int]]], tmp_path: Path) -> list[str]:
     if shutil.which("gcc") is None:
         pytest.skip("gcc not installed")
-    src = tmp_path / "pre_driver.c"
-    src.write_text(C_DRIVER, encoding="utf-8")
-    exe = build_c(tmp_path / "pre_driver", [src, FIRMWARE / "preprocess.c"])
+    exe = build_c(
+        tmp_path / "pre_driver", [TEST_C / "preprocess_host.c", FIRMWARE / "preprocess.c"]
+    )
     lines = [str(len(cases))]
     lines += [" ".join(map(str, (w, s, len(x), *x))) for w, s, x in cases]
     out = subprocess.run(

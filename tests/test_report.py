@@ -16,7 +16,7 @@ from floorcal.calib import report
 from floorcal.calib.config import load_robot_config, settings_for
 from floorcal.calib.engine import CalibrationResult, Calibrator
 from floorcal.calib.grid import probability, unpack
-from floorcal.calib.params import Calibration
+from floorcal.robot.calibration import Calibration
 from floorcal.sim import SimConfig, simulate
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

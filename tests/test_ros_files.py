@@ -19,10 +19,10 @@ import yaml
 
 from floorcal.calib import ros_files
 from floorcal.calib.grid import GridSpec
-from floorcal.calib.params import Calibration, LaserPose, WheelParams, read_calibration
 from floorcal.calib.report import map_yaml_text
 from floorcal.cli.main import main
 from floorcal.log.mcap_io import write_session
+from floorcal.robot.calibration import Calibration, LaserPose, WheelParams, read_calibration
 from floorcal.sim import SimConfig, simulate
 
 PLAIN = Calibration(

@@ -468,8 +468,8 @@ def test_imported_drive_calibrates(tmp_path: Path) -> None:
 
 def test_odometry_drive_round_trips_and_calibrates(tmp_path: Path) -> None:
     """A simulated drive's wheel angles -> the robot's odometry (nominal r, B) -> back."""
+    from floorcal.robot.kinematics import integrate_reference
     from floorcal.sim import SimConfig, simulate
-    from floorcal.sim.trajectory import integrate_odometry
 
     config = SimConfig.default()
     config.duration = 45.0
@@ -478,7 +478,7 @@ def test_odometry_drive_round_trips_and_calibrates(tmp_path: Path) -> None:
     r, b = 0.096, 0.36
     stamps, angles = drive.wheels.stamps, drive.wheels.position
     dphi = np.diff(angles, axis=0)
-    x, y, th = integrate_odometry(dphi[:, 0], dphi[:, 1], r, r, 1.0 / b, start=(1.0, 2.0, 3.0))
+    x, y, th = integrate_reference(dphi[:, 0], dphi[:, 1], r, r, 1.0 / b, start=(1.0, 2.0, 3.0))
     dt = np.diff(stamps)
     v = np.concatenate([[0.0], r * dphi.mean(axis=1) / dt])  # twist of the interval before
     w = np.concatenate([[0.0], r * (dphi[:, 1] - dphi[:, 0]) / b / dt])

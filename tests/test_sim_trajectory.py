@@ -5,25 +5,24 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from floorcal.robot.calibration import WheelParams
+from floorcal.robot.kinematics import integrate_reference, wheel_increments
 from floorcal.sim.trajectory import (
     KIND_CODE,
-    FloorTruth,
     Plan,
     PlanningError,
     Primitive,
     TrajectoryConfig,
     TruePath,
-    integrate_odometry,
     plan_trajectory,
     primitive_points,
     render_path,
-    wheel_increments,
 )
 from floorcal.sim.world import World, default_world, world_from_dict
 
 DURATION = 350.0
 DT = 0.001
-CARPET = FloorTruth(0.0945349, 0.0960021, 2.79122)
+CARPET = WheelParams(0.0945349, 0.0960021, 2.79122)
 
 
 @pytest.fixture(scope="module")
@@ -56,14 +55,14 @@ def test_integrate_odometry_straight_and_spin() -> None:
     # Straight: equal wheel travel moves along the heading.
     r = CARPET.right_radius
     dphi = np.full(100, 0.01)
-    x, y, th = integrate_odometry(
+    x, y, th = integrate_reference(
         dphi * r / CARPET.left_radius, dphi, CARPET.left_radius, r, 2.79122, (1.0, 2.0, np.pi / 2)
     )
     assert x[-1] == pytest.approx(1.0, abs=1e-12)
     assert y[-1] == pytest.approx(2.0 + 100 * 0.01 * r)
     assert th[-1] == pytest.approx(np.pi / 2)
     # Spin: opposite wheel travel turns on the spot by 2 s l.
-    x, y, th = integrate_odometry(-dphi * r / CARPET.left_radius, dphi, CARPET.left_radius, r, 2.8)
+    x, y, th = integrate_reference(-dphi * r / CARPET.left_radius, dphi, CARPET.left_radius, r, 2.8)
     assert np.abs(x).max() < 1e-15 and np.abs(y).max() < 1e-15
     assert th[-1] == pytest.approx(2 * 100 * 0.01 * r * 2.8)
 
@@ -72,15 +71,15 @@ def test_integrate_odometry_constant_arc_lands_on_the_circle() -> None:
     # Midpoint rule: each step's chord is the exact one to a relative (w dt)^2 / 24.
     steps, dt, v, w = 20000, 0.001, 0.08, 0.2
     dl, dr = wheel_increments(np.full(steps, v), np.full(steps, w), dt, 0.095, 0.096, 2.8)
-    x, y, th = integrate_odometry(dl, dr, 0.095, 0.096, 2.8)
+    x, y, th = integrate_reference(dl, dr, 0.095, 0.096, 2.8)
     radius = v / w
     assert np.hypot(x, y - radius) == pytest.approx(np.full(steps + 1, radius), rel=1e-8)
     assert th[-1] == pytest.approx(w * steps * dt)
 
 
-def test_floor_truth_separation() -> None:
+def test_wheel_params_separation() -> None:
     assert CARPET.separation == pytest.approx(1 / 2.79122)
-    assert CARPET.as_dict()["separation"] == pytest.approx(0.358266, abs=1e-6)
+    assert CARPET.to_dict()["separation"] == pytest.approx(0.358266, abs=1e-6)
 
 
 def test_primitive_geometry_is_exact() -> None:

@@ -11,6 +11,7 @@ import pytest
 
 from floorcal.errors import FloorcalError
 from floorcal.log.session import Session
+from floorcal.robot.kinematics import integrate_reference
 from floorcal.sim import (
     DEFAULT_FLOORS,
     FloorRegion,
@@ -20,7 +21,6 @@ from floorcal.sim import (
     SimResult,
     World,
     WorldError,
-    integrate_odometry,
     simulate,
     simulate_detailed,
 )
@@ -141,7 +141,7 @@ def test_encoders_reproduce_the_path_with_true_parameters(result: SimResult) -> 
     session = result.session
     start = (result.path.x[0], result.path.y[0], result.path.yaw[0])
     params, dphi = _odometry_from_log(session, session.truth["floors"])
-    x, y, th = integrate_odometry(dphi[:, 0], dphi[:, 1], *params.T, start=start)
+    x, y, th = integrate_reference(dphi[:, 0], dphi[:, 1], *params.T, start=start)
     tx, ty, tth = result.path.pose_at(session.wheels.stamps - EPOCH)
     position_error = np.hypot(x - tx, y - ty).max()
     heading_error = np.abs(th - tth).max()
@@ -149,7 +149,7 @@ def test_encoders_reproduce_the_path_with_true_parameters(result: SimResult) -> 
     # Wrong (single-floor) parameters are far worse: the floors matter.
     wrong = {label: session.truth["floors"]["carpet1"] for label in session.truth["floors"]}
     params, _ = _odometry_from_log(session, wrong)
-    x, y, th = integrate_odometry(dphi[:, 0], dphi[:, 1], *params.T, start=start)
+    x, y, th = integrate_reference(dphi[:, 0], dphi[:, 1], *params.T, start=start)
     assert np.abs(th - tth).max() > 3 * heading_error
 
 
@@ -162,7 +162,7 @@ def test_without_slip_the_fine_wheel_angles_are_exact(result: SimResult) -> None
     params = table[path.label_index]
     dphi = np.diff(result.ideal_wheel_angles, axis=0)
     start = (path.x[0], path.y[0], path.yaw[0])
-    x, y, th = integrate_odometry(dphi[:, 0], dphi[:, 1], *params.T, start=start)
+    x, y, th = integrate_reference(dphi[:, 0], dphi[:, 1], *params.T, start=start)
     assert np.abs(y - path.y).max() < 1e-9
     assert np.abs(x - path.x).max() < 1e-9 and np.abs(th - path.yaw).max() < 1e-9
     slip = result.measured_wheel_angles - result.ideal_wheel_angles

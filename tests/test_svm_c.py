@@ -5,16 +5,12 @@ exported with skl2onnx; the C header is generated from the ONNX file; the C
 decision is compiled on the host with strict warnings and compared with
 onnxruntime on the training/validation points and on 10,000 random points.
 
-Margin epsilon: a point is "near a boundary" when, for some class pair p,
-``|s_p| < MARGIN_EPS * S_p(x)``, where ``s_p`` is onnxruntime's pair score and
-``S_p(x) = |rho_p| + sum |coef_m * k_m(x)|`` over the pair's support vectors is
-the sum of the magnitudes of its terms: float32 rounding of the sum (and a 1-2
-ulp expf) perturbs ``s_p`` by at most about ``n * 2**-24 * S_p(x)``, ~1e-5 for
-the ~200 terms here, and in practice by ~3e-7 (float accumulator on the host)
-or ~4e-7 (the AVR build in simavr). MARGIN_EPS = 1e-5. Only near points may be labelled
-differently by arithmetic that is not onnxruntime's own (the float
-accumulator, avr-libc's expf); the host build with the default double
-accumulator must match onnxruntime's labels and pair scores bit for bit.
+Margin: only points near a class boundary (oracles.near_boundary, within
+oracles.MARGIN_EPS of the pair scores' scale) may be labelled differently by
+arithmetic that is not onnxruntime's own (the float accumulator, avr-libc's
+expf); the host build with the default double accumulator must match
+onnxruntime's labels and pair scores bit for bit. The C drivers are
+tests/c/svm_host.c and svm_avr.c (run by tests/cbuild.py).
 """
 
 from __future__ import annotations
@@ -23,22 +19,27 @@ import copy
 import hashlib
 import json
 import re
-import shutil
-import subprocess
 from dataclasses import dataclass
 from itertools import pairwise
 from pathlib import Path
 
 import numpy as np
 import onnx
-import onnxruntime as ort
 import pytest
 from skl2onnx import to_onnx
 from sklearn.pipeline import Pipeline
 from sklearn.preprocessing import StandardScaler
 from sklearn.svm import SVC
 
-from cbuild import FIRMWARE, build_c
+from cbuild import (
+    FIRMWARE,
+    HAVE_AVR,
+    HAVE_GCC,
+    HAVE_SIMAVR,
+    N_AVR_POINTS,
+    svm_classify_avr,
+    svm_classify_host,
+)
 from floorcal.classify import avr_size, metadata
 from floorcal.classify.avr_size import (
     ModelSizes,
@@ -47,18 +48,18 @@ from floorcal.classify.avr_size import (
     check_fits_atmega328p,
 )
 from floorcal.classify.cexport import header_from_onnx
-from floorcal.classify.metadata import ModelMetadata, write_metadata
 from floorcal.classify.svm_params import ExportError, read_svm_params
+from oracles import (
+    FLOORS,
+    MARGIN_EPS,
+    MAX_NEAR_FRACTION,
+    near_boundary,
+    ort_labels_and_scores,
+    pair_scale,
+    with_metadata,
+)
 
-MARGIN_EPS = 1e-5
-MAX_NEAR_FRACTION = 1e-3  # "next to none": at most 0.1 % of the random points
 N_RANDOM = 10_000
-N_AVR_POINTS = 200
-FLOORS = ["Carpet 1", "Lino", "Carpet 2", "Marble", "Carpet 3", "Blue Rubber"]
-
-HAVE_GCC = shutil.which("gcc") is not None
-HAVE_AVR = shutil.which("avr-gcc") is not None and shutil.which("avr-size") is not None
-HAVE_SIMAVR = HAVE_AVR and shutil.which("simavr") is not None
 
 pytestmark = pytest.mark.skipif(not HAVE_GCC, reason="gcc not installed")
 
@@ -91,33 +92,6 @@ def _synthetic(rng: np.random.Generator, n_per_class: int) -> tuple[np.ndarray, 
     return x.astype(np.float32), y
 
 
-def with_metadata(model: onnx.ModelProto, labels: list[str]) -> onnx.ModelProto:
-    """``model`` with the floorcal metadata of a three-feature (rgb) model, 25 / 80 filter."""
-    write_metadata(model, ModelMetadata(tuple(labels), "rgb", 25, 80), "test model")
-    return model
-
-
-def pair_scale(model: onnx.ModelProto, x: np.ndarray) -> np.ndarray:
-    """S_p(x) = |rho_p| + sum over the pair's support vectors of |coef * k(x)|, (n, pairs).
-
-    The float rounding error of s_p (and of avr-libc's expf) is proportional to it.
-    """
-    p = read_svm_params(model)
-    z = (x.astype(np.float64) - p.scaler_offset) * p.scaler_scale
-    d2 = ((z[:, None, :] - p.support_vectors[None, :, :].astype(np.float64)) ** 2).sum(axis=2)
-    k = np.exp(-float(p.gamma) * d2)  # (n, n_vectors)
-    starts = np.concatenate([[0], np.cumsum(p.vectors_per_class)])
-    cols = []
-    for i in range(p.n_classes - 1):
-        for j in range(i + 1, p.n_classes):
-            si, sj = slice(starts[i], starts[i + 1]), slice(starts[j], starts[j + 1])
-            cols.append(
-                k[:, si] @ np.abs(p.coefficients[j - 1, si])
-                + k[:, sj] @ np.abs(p.coefficients[i, sj])
-            )
-    return np.abs(p.rho.astype(np.float64)) + np.stack(cols, axis=1)
-
-
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory: pytest.TempPathFactory) -> Exported:
     rng = np.random.default_rng(7)
@@ -139,82 +113,6 @@ def exported(tmp_path_factory: pytest.TempPathFactory) -> Exported:
         x_random=x_random,
         labels=[str(c) for c in pipe.classes_],
     )
-
-
-def _ort_labels_and_scores(model: onnx.ModelProto, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """onnxruntime's labels and the SVMClassifier's raw pair scores (its second output)."""
-    m = copy.deepcopy(model)
-    svm = next(n for n in m.graph.node if n.op_type == "SVMClassifier")
-    scores = onnx.helper.make_tensor_value_info(svm.output[1], onnx.TensorProto.FLOAT, None)
-    m.graph.output.append(scores)
-    sess = ort.InferenceSession(m.SerializeToString(), providers=["CPUExecutionProvider"])
-    outs = sess.run([m.graph.output[0].name, svm.output[1]], {m.graph.input[0].name: x})
-    return np.asarray(outs[0]), np.asarray(outs[1], dtype=np.float32)
-
-
-HOST_DRIVER = r"""
-#include <stdio.h>
-#include <stdint.h>
-#include <string.h>
-#include "svm.h"
-#include "model.h"
-
-/* stdin: n, then n lines of FC_MODEL_N_FEATURES float bit patterns (hex);
- * stdout: per point the class index and the pair sums (C99 hex floats). */
-int main(void)
-{
-    unsigned long n, i;
-    unsigned f, p;
-    fc_svm_acc_t sums[FC_MODEL_N_PAIRS];
-
-    if (scanf("%lu", &n) != 1) {
-        return 2;
-    }
-    for (i = 0; i < n; ++i) {
-        float x[FC_MODEL_N_FEATURES];
-        for (f = 0; f < FC_MODEL_N_FEATURES; ++f) {
-            unsigned long bits;
-            uint32_t b;
-            if (scanf("%lx", &bits) != 1) {
-                return 2;
-            }
-            b = (uint32_t)bits;
-            memcpy(&x[f], &b, sizeof b);
-        }
-        printf("%u", (unsigned)fc_svm_classify(FC_MODEL, x, sums));
-        for (p = 0; p < FC_MODEL_N_PAIRS; ++p) {
-            printf(" %a", (double)sums[p]);
-        }
-        printf("\n");
-    }
-    return 0;
-}
-"""
-
-
-def _host_classify(
-    header: str, x: np.ndarray, tmp: Path, *, float_acc: bool
-) -> tuple[np.ndarray, np.ndarray]:
-    (tmp / "model.h").write_text(header, encoding="utf-8")
-    (tmp / "driver.c").write_text(HOST_DRIVER, encoding="utf-8")
-    exe = tmp / ("driver_float" if float_acc else "driver_double")
-    build_c(
-        exe,
-        [tmp / "driver.c", FIRMWARE / "svm.c"],
-        includes=[tmp],
-        defines=[f"FC_SVM_ACC_FLOAT={int(float_acc)}"],
-    )
-    bits = np.ascontiguousarray(x, dtype=np.float32).view(np.uint32)
-    stdin = f"{len(x)}\n" + "\n".join(" ".join(f"{v:08x}" for v in row) for row in bits) + "\n"
-    out = subprocess.run([str(exe)], input=stdin, capture_output=True, text=True, check=True)
-    rows = [line.split() for line in out.stdout.splitlines()]
-    index = np.array([int(r[0]) for r in rows])
-    sums = np.array([[float.fromhex(t) for t in r[1:]] for r in rows])
-    return index, sums
-
-
-def _near(scores: np.ndarray, scale: np.ndarray) -> np.ndarray:
-    return (np.abs(scores.astype(np.float64)) < MARGIN_EPS * scale).any(axis=1)
 
 
 # ---- the header ---------------------------------------------------------------
@@ -246,8 +144,8 @@ def test_header_floats_are_exact(exported: Exported) -> None:
 
 # ---- C decision = onnxruntime -------------------------------------------------
 def test_c_matches_onnxruntime_on_validation_points(exported: Exported, tmp_path: Path) -> None:
-    labels, scores = _ort_labels_and_scores(exported.model, exported.x_val)
-    index, sums = _host_classify(exported.header, exported.x_val, tmp_path, float_acc=False)
+    labels, scores = ort_labels_and_scores(exported.model, exported.x_val)
+    index, sums = svm_classify_host(exported.header, exported.x_val, tmp_path, float_acc=False)
     assert list(np.array(exported.labels)[index]) == list(labels)
     # Same arithmetic as onnxruntime: pair scores equal to the last bit.
     assert np.array_equal(sums.astype(np.float32), scores)
@@ -255,17 +153,17 @@ def test_c_matches_onnxruntime_on_validation_points(exported: Exported, tmp_path
 
 def test_c_matches_onnxruntime_on_random_points(exported: Exported, tmp_path: Path) -> None:
     x = exported.x_random
-    labels, scores = _ort_labels_and_scores(exported.model, x)
+    labels, scores = ort_labels_and_scores(exported.model, x)
     scale = pair_scale(exported.model, x)
-    near = _near(scores, scale)
+    near = near_boundary(scores, scale)
     assert near.sum() <= MAX_NEAR_FRACTION * len(x), f"{near.sum()} points near a boundary"
 
-    index, sums = _host_classify(exported.header, x, tmp_path, float_acc=False)
+    index, sums = svm_classify_host(exported.header, x, tmp_path, float_acc=False)
     assert np.array_equal(np.array(exported.labels)[index], labels)
     assert np.array_equal(sums.astype(np.float32), scores)
 
     # The firmware's float accumulator: differences only at near points.
-    index_f, sums_f = _host_classify(exported.header, x, tmp_path, float_acc=True)
+    index_f, sums_f = svm_classify_host(exported.header, x, tmp_path, float_acc=True)
     differ = np.array(exported.labels)[index_f] != labels
     assert not (differ & ~near).any(), f"{(differ & ~near).sum()} mismatches away from boundaries"
     assert np.all(np.abs(sums_f - scores) <= MARGIN_EPS * scale)
@@ -282,8 +180,8 @@ def test_binary_and_integer_label_models(n_classes: int, int_labels: bool, tmp_p
     model = with_metadata(to_onnx(pipe, x[:1], options={SVC: {"zipmap": False}}), names)
     header = header_from_onnx(model, "small")
     x_random = rng.uniform(x.min(axis=0), x.max(axis=0), size=(2000, 3)).astype(np.float32)
-    labels, _ = _ort_labels_and_scores(model, x_random)
-    index, _ = _host_classify(header, x_random, tmp_path, float_acc=False)
+    labels, _ = ort_labels_and_scores(model, x_random)
+    index, _ = svm_classify_host(header, x_random, tmp_path, float_acc=False)
     assert np.array_equal(pipe.classes_[index], labels)
     # Integer labels index floorcal.labels; string labels are in sklearn's sorted order.
     want = tuple(names) if int_labels else tuple(sorted(names))
@@ -291,90 +189,17 @@ def test_binary_and_integer_label_models(n_classes: int, int_labels: bool, tmp_p
 
 
 # ---- the real AVR build, run in simavr ------------------------------------------
-AVR_DRIVER = r"""
-#include <stdint.h>
-#include <string.h>
-#include <avr/interrupt.h>
-#include <avr/io.h>
-#include <avr/sleep.h>
-#include "svm.h"
-#include "model.h"
-#include "points.h"
-#include "avr_uart_print.h"
-
-static fc_svm_acc_t sums[FC_MODEL_N_PAIRS];
-
-int main(void)
-{
-    uint16_t i;
-    uint8_t f;
-    uint8_t p;
-
-    UBRR0 = 0u;
-    UCSR0B = (uint8_t)(1u << TXEN0);
-    for (i = 0u; i < N_POINTS; ++i) {
-        float x[FC_MODEL_N_FEATURES];
-        uint8_t c;
-        for (f = 0u; f < FC_MODEL_N_FEATURES; ++f) {
-            uint32_t b = pgm_read_dword(&points[i][f]);
-            memcpy(&x[f], &b, sizeof b);
-        }
-        c = fc_svm_classify(FC_MODEL, x, sums);
-        put('R');
-        put_hex32(c);
-        for (p = 0u; p < FC_MODEL_N_PAIRS; ++p) {
-            uint32_t b;
-            memcpy(&b, &sums[p], sizeof b);
-            put(' ');
-            put_hex32(b);
-        }
-        put('\n');
-    }
-    finish();
-    return 0;
-}
-"""
-
-
-def _avr_classify(header: str, x: np.ndarray, tmp: Path) -> tuple[np.ndarray, np.ndarray]:
-    """The AVR build (avr-gcc -Os, float arithmetic) run in simavr: class index and pair sums."""
-    rows = ",\n".join(
-        "{" + ", ".join(f"0x{v:08x}UL" for v in row) + "}" for row in x.view(np.uint32)
-    )
-    (tmp / "points.h").write_text(
-        f"#define N_POINTS {len(x)}u\n"
-        f"static const uint32_t points[N_POINTS][{x.shape[1]}] PROGMEM = {{\n{rows}\n}};\n",
-        encoding="utf-8",
-    )
-    (tmp / "model.h").write_text(header, encoding="utf-8")
-    (tmp / "main.c").write_text(AVR_DRIVER, encoding="utf-8")
-    elf = tmp / "avr.elf"
-    build_c(elf, [tmp / "main.c", FIRMWARE / "svm.c"], avr=True, includes=[tmp])
-    run = subprocess.run(
-        ["simavr", "-m", "atmega328p", "-f", "16000000", str(elf)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    found = re.findall(r"R([0-9a-f]{8})((?: [0-9a-f]{8})+)", run.stdout + run.stderr)
-    assert len(found) == len(x), run.stderr[-500:]
-    index = np.array([int(c, 16) for c, _ in found])
-    sums = np.array([[int(t, 16) for t in s.split()] for _, s in found], dtype=np.uint32)
-    sums = sums.view(np.float32)
-    return index, sums
-
-
 @pytest.mark.skipif(not HAVE_SIMAVR, reason="avr-gcc or simavr not installed")
 def test_avr_build_matches_onnxruntime_in_simavr(exported: Exported, tmp_path: Path) -> None:
     rng = np.random.default_rng(11)
     pick = rng.choice(len(exported.x_random), N_AVR_POINTS // 2, replace=False)
     pick_val = rng.choice(len(exported.x_val), N_AVR_POINTS // 2, replace=False)
     x = np.concatenate([exported.x_random[pick], exported.x_val[pick_val]])
-    index, sums = _avr_classify(exported.header, x, tmp_path)
+    index, sums = svm_classify_avr(exported.header, x, tmp_path)
 
-    labels, scores = _ort_labels_and_scores(exported.model, x)
+    labels, scores = ort_labels_and_scores(exported.model, x)
     scale = pair_scale(exported.model, x)
-    near = _near(scores, scale)
+    near = near_boundary(scores, scale)
     differ = np.array(exported.labels)[index] != labels
     assert not (differ & ~near).any()
     assert np.all(np.abs(sums.astype(np.float64) - scores) <= MARGIN_EPS * scale)

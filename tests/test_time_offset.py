@@ -24,12 +24,13 @@ from floorcal.calib.config import (
 )
 from floorcal.calib.engine import evaluate_params
 from floorcal.calib.geometry import ScanGeometry
-from floorcal.calib.odometry import integrate
-from floorcal.calib.params import Calibration, LaserPose, ParameterLayout, ParamsError
+from floorcal.calib.params import ParameterLayout
 from floorcal.calib.problem import CalibrationWarning, Problem, build_problem
 from floorcal.cli.main import main
 from floorcal.log.mcap_io import read_session, write_session
 from floorcal.log.session import Session
+from floorcal.robot.calibration import Calibration, LaserPose, ParamsError
+from floorcal.robot.integrator import integrate
 from floorcal.sim import SimConfig, simulate
 
 # Stamps later (+) or earlier (-) than the measurement: the time offset to find is minus it.

@@ -13,13 +13,14 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from floorcal.calib.config import LASER_KEYS, WHEEL_KEYS, parse_robot_config, settings_for
+from floorcal.calib.config import parse_robot_config, settings_for
 from floorcal.calib.geometry import beam_end, laser_frame
 from floorcal.calib.grid import map_information, unpack
 from floorcal.calib.objective import MapObjective
-from floorcal.calib.odometry import integrate
 from floorcal.calib.problem import Problem, _virtual_groups, build_problem
 from floorcal.log.session import LaserScans, Session, WheelData
+from floorcal.robot.calibration import LASER_KEYS, WHEEL_KEYS
+from floorcal.robot.integrator import integrate
 
 ROOM = (-2.5, 3.0, -2.0, 2.2)  # x min, x max, y min, y max (m)
 WHEELS = (0.095, 0.0955, 1 / 0.36)  # Rl, Rr (m), l (1/m)

@@ -19,13 +19,12 @@ from typing import Any
 
 import yaml
 
+from floorcal.calib.objectives import OBJECTIVES
 from floorcal.errors import FloorcalError
+from floorcal.robot.calibration import LASER_KEYS, TIME_OFFSET, WHEEL_KEYS
 from floorcal.yaml_file import first_unknown, read_yaml, suggestion
 
 SECTIONS = ("odometry", "floors", "lasers", "nominal", "calibration")
-WHEEL_KEYS = ("left_radius", "right_radius", "inv_separation")
-LASER_KEYS = ("x", "y", "yaw")
-TIME_OFFSET = "time_offset"  # s, a laser's optional key; absent: 0, not calibrated
 LASER_OPTIONAL_KEYS = (TIME_OFFSET,)
 
 
@@ -78,8 +77,6 @@ class RobotConfig:
         return given.get(TIME_OFFSET, 0.0 if lo <= 0.0 <= hi else 0.5 * (lo + hi))
 
 
-OBJECTIVES = ("map_information", "crispness", "thinness")
-"""What the optimiser can maximise (docs/calibration.md compares them)."""
 
 
 @dataclass(frozen=True)

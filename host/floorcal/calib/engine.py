@@ -24,12 +24,10 @@ from typing import Any
 
 import numpy as np
 
-from floorcal.calib.config import LASER_KEYS, WHEEL_KEYS, CalibrationSettings, RobotConfig
-from floorcal.calib.crispness import CrispnessObjective
+from floorcal.calib.config import CalibrationSettings, RobotConfig
 from floorcal.calib.objective import MapObjective
+from floorcal.calib.objectives import OBJECTIVES, Objective
 from floorcal.calib.observability import summarise_motion
-from floorcal.calib.odometry import integrate
-from floorcal.calib.params import TIME_OFFSET, Calibration, ParamsError
 from floorcal.calib.problem import (
     AT_BOUND_FRACTION,
     ParameterSpace,
@@ -38,10 +36,9 @@ from floorcal.calib.problem import (
     scan_step_for,
 )
 from floorcal.calib.spso import SPSO2011, GenerationStats
-from floorcal.calib.thinness import ThinnessObjective
 from floorcal.log.session import Session
-
-Objective = MapObjective | CrispnessObjective | ThinnessObjective
+from floorcal.robot.calibration import LASER_KEYS, TIME_OFFSET, WHEEL_KEYS, Calibration, ParamsError
+from floorcal.robot.integrator import integrate
 
 # The jackknife's refinements start at the optimum and move by about the standard error:
 # a smaller first step than the refinement's lets them converge within their budget. They
@@ -299,11 +296,7 @@ class Calibrator:
         return problem
 
     def _objective(self, problem: Problem) -> Objective:
-        if self.settings.objective == "crispness":
-            return CrispnessObjective(problem, threads=self.settings.threads)
-        if self.settings.objective == "thinness":
-            return ThinnessObjective(problem, threads=self.settings.threads)
-        return MapObjective(problem, threads=self.settings.threads)
+        return OBJECTIVES[self.settings.objective].make(problem, threads=self.settings.threads)
 
     def _planned_evaluations(self, size: int) -> int:
         """Evaluations planned over all stages for ``size`` parameters (a stage may stop

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 import numba as nb
 import numpy as np
 
-from floorcal.calib.odometry import integrate_at
+from floorcal.robot.integrator import integrate_at
 
 if TYPE_CHECKING:
     from floorcal.calib.problem import Problem

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from floorcal.calib.odometry import body_increments
+from floorcal.robot.integrator import body_increments
 
 WINDOW_S = 1.0  # s of motion per classified window
 MIN_SECONDS = 3.0  # of each kind per floor

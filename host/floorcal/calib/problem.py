@@ -16,20 +16,16 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from floorcal.calib.config import (
-    LASER_KEYS,
-    WHEEL_KEYS,
-    CalibrationSettings,
-    ConfigError,
-    RobotConfig,
-)
+from floorcal.calib.config import CalibrationSettings, ConfigError, RobotConfig
 from floorcal.calib.geometry import beam_end, laser_frame
 from floorcal.calib.grid import GridSpec
-from floorcal.calib.odometry import body_increments, integrate
 from floorcal.calib.params import ParameterLayout
 from floorcal.calib.scans import median_filter, scan_period, segment_ids
 from floorcal.errors import FloorcalError
 from floorcal.log.session import LaserScans, Session
+from floorcal.robot.calibration import LASER_KEYS, WHEEL_KEYS
+from floorcal.robot.integrator import body_increments, integrate
+from floorcal.robot.kinematics import interval_floors
 
 DEFAULT_FLOOR = "default"  # a log without /floor/class is one region (docs/method.md)
 MIN_SCANS = 5  # fewer scan times than this cannot constrain 3 + 3 parameters
@@ -321,14 +317,6 @@ def merge_short_runs(
         _warn(msgs, f"{merged} /floor/class run(s) shorter than {min_run_s:g} s merged into "
                     "the floor before them")  # fmt: skip
     return labels
-
-
-def interval_floors(decision_t: np.ndarray, codes: np.ndarray, stamps: np.ndarray) -> np.ndarray:
-    """The floor code of every wheel interval (between ``stamps[i]`` and ``stamps[i + 1]``):
-    that of the last decision at or before the interval's start, or of the first decision
-    for intervals before any (``decision_t`` sorted)."""
-    idx = np.searchsorted(decision_t, stamps[:-1], side="right") - 1
-    return codes[np.clip(idx, 0, None)]
 
 
 def _floors(

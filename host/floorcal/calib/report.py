@@ -2,7 +2,7 @@
 
 :func:`write_calibration` writes, into one directory:
 
-- ``calibration.json``: the parameters (:mod:`floorcal.calib.params`), map_information
+- ``calibration.json``: the parameters (:mod:`floorcal.robot.calibration`), map_information
   (of one defined map, whatever the preset), the optimised objective's name and value,
   the nominal parameters with both figures, evaluations (every stage), elapsed_s (and
   stage_seconds, the wall time of every stage) and history, plus spread, settings,
@@ -42,12 +42,12 @@ from floorcal.atomic import write_bytes
 if TYPE_CHECKING:  # matplotlib loads only when a figure is drawn (0.25 s at start-up)
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure, SubFigure
-from floorcal.calib.config import LASER_KEYS
 from floorcal.calib.engine import FLAT_DROP, MIN_BLOCKS, CalibrationResult
 from floorcal.calib.grid import GridSpec, probability, unpack
-from floorcal.calib.params import FLOOR_KEYS, TIME_OFFSET, Calibration
+from floorcal.calib.objectives import OBJECTIVES
 from floorcal.calib.ros_files import number_text, ros2_files, ros_yaml_text
 from floorcal.errors import FloorcalError, os_reason
+from floorcal.robot.calibration import FLOOR_KEYS, LASER_KEYS, TIME_OFFSET, Calibration
 
 RELATIVE_KEYS = ("left_radius", "right_radius", "inv_separation", "separation")
 UNITS = {
@@ -379,11 +379,6 @@ STAGE_TITLES = {
     "refine": "refine (CMA-ES)",
     "spread": "spread (CMA-ES, a stretch left out)",
 }
-OBJECTIVE_NAMES = {  # name in a title, and on an axis
-    "map_information": ("Map Information I(m)", "I(m) (bits/cell)"),
-    "crispness": ("crispness", "crispness"),
-    "thinness": ("thinness (minus the mean squared distance to the lines)", "thinness (cm²)"),
-}
 Stage = tuple[str, list[dict[str, Any]]]
 
 
@@ -434,7 +429,8 @@ def _objective_panel(panel: SubFigure, stages: list[Stage], objective: str) -> N
     """
     from matplotlib.ticker import MaxNLocator
 
-    name, unit = OBJECTIVE_NAMES.get(objective, (objective, objective))
+    kind = OBJECTIVES.get(objective)
+    name, unit = (kind.title, kind.axis) if kind else (objective, objective)
     own = " (each stage scores its own scans: its own y scale)" if len(stages) > 1 else ""
     panel.suptitle(_fits(f"Optimised objective: {name}, per stage{own}"), fontsize="medium")
     panel.supxlabel("objective evaluations", fontsize="medium")

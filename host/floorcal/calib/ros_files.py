@@ -35,7 +35,7 @@ from typing import Any
 
 import yaml
 
-from floorcal.calib.params import TIME_OFFSET, Calibration, WheelParams
+from floorcal.robot.calibration import TIME_OFFSET, Calibration, WheelParams
 
 PARENT_FRAME = "base_link"
 LAUNCH_FILE = "lasers.launch.py"

@@ -16,8 +16,8 @@ if TYPE_CHECKING:  # the engine compiles its kernels on import: loaded by run(),
 
     from floorcal.calib.config import CalibrationSettings, RobotConfig
     from floorcal.calib.engine import CalibrationResult
-    from floorcal.calib.params import Calibration
     from floorcal.log.session import Session
+    from floorcal.robot.calibration import Calibration
 
 CALIBRATION_TYPES = (JOINT_STATE, LASER_SCAN, FLOOR_CLASS)  # not the colour samples
 RESULT_FILES = ("calibration.json", "calibration.yaml", "map.pgm", "map.yaml", "map.png", "mi.png")

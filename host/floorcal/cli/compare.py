@@ -29,7 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from rich.table import Table
 
-    from floorcal.calib.params import read_calibration
+    from floorcal.robot.calibration import read_calibration
 
     a = read_calibration(args.first).flat()
     b = read_calibration(args.second).flat()

@@ -114,9 +114,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from floorcal.calib.config import load_robot_config, settings_for
     from floorcal.calib.engine import evaluate_params
-    from floorcal.calib.params import read_calibration
     from floorcal.calib.report import json_text, map_files, write_files
     from floorcal.log.mcap_io import read_session
+    from floorcal.robot.calibration import read_calibration
 
     out = Path(args.out)
     check_output_dir(out, ("evaluation.json",), args.force, ConfigError)

@@ -13,9 +13,9 @@ from floorcal.cli.console import make_console
 from floorcal.errors import FloorcalError
 
 if TYPE_CHECKING:
-    from floorcal.calib.params import Calibration
     from floorcal.log.session import Session
     from floorcal.odometry.offline import OdometryRun
+    from floorcal.robot.calibration import Calibration
 
 NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 DEFAULT_NAMES = ("odom", "odom_nominal")

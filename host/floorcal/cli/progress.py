@@ -15,6 +15,8 @@ import time
 from types import TracebackType
 from typing import TYPE_CHECKING
 
+from floorcal.calib.objectives import OBJECTIVES
+
 if TYPE_CHECKING:
     from rich.console import Console
 
@@ -22,7 +24,6 @@ if TYPE_CHECKING:
 
 STAGE_NAMES = {"swarm": "swarm", "refine": "refine (CMA-ES)", "spread": "spread (CMA-ES)"}
 """What each stage is called on the bar; another stage shows its own name."""
-OBJECTIVE_NAMES = {"map_information": "I(m)", "crispness": "crispness", "thinness": "thinness"}
 WIDE = 100
 """Columns a terminal needs for the rate and ETA too (the closing line gives the rate)."""
 
@@ -37,7 +38,8 @@ def stage_text(p: CalibrationProgress) -> str:
 
 def values_text(p: CalibrationProgress) -> str:
     """What the numbers are values of, e.g. ``crispness best 14.06 mean 8.4833``."""
-    what = OBJECTIVE_NAMES.get(p.objective, p.objective)
+    kind = OBJECTIVES.get(p.objective)
+    what = kind.short if kind else p.objective
     return f"{what} best {p.best:.5g} mean {p.mean:.5g}"
 
 

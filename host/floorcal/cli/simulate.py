@@ -50,13 +50,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _config(args: argparse.Namespace) -> SimConfig:
-    from floorcal.sim import (
-        SimConfig,
-        SimError,
-        builtin_world_path,
-        load_world,
-        single_floor_world,
-    )
+    from floorcal.sim import SimConfig, SimError, builtin_world_path, load_world, single_floor_world
 
     config = SimConfig.from_yaml(args.config) if args.config else SimConfig.default()
     if args.world:

@@ -4,8 +4,8 @@
 cumulative wheel angles and floor decisions in time order; it returns the pose
 (x, y, yaw) in the odometry frame and the twist (forward speed, turn rate) of
 the robot. The integration is the calibration's own
-(:func:`floorcal.calib.odometry.integrate_from`, eqs 3-5, and
-:func:`~floorcal.calib.odometry.body_increments`), so the poses are exactly
+(:func:`floorcal.robot.integrator.integrate_from`, eqs 3-5, and
+:func:`~floorcal.robot.integrator.body_increments`), so the poses are exactly
 those the calibration built its maps with.
 
 Floors: every wheel interval takes the parameters of the floor decision in
@@ -29,14 +29,14 @@ from pathlib import Path
 
 import numpy as np
 
-from floorcal.calib.odometry import body_increments, integrate_from
-from floorcal.calib.params import (
+from floorcal.errors import FloorcalError
+from floorcal.robot.calibration import (
     Calibration,
-    ParamsError,
     load_calibration_data,
+    nominal_of,
     wheel_spread,
 )
-from floorcal.errors import FloorcalError
+from floorcal.robot.integrator import body_increments, integrate_from, start_state
 
 VELOCITY_WINDOW_S = 0.1
 """The twist is the travel and turn over the wheel intervals of the last 0.1 s: a single
@@ -71,11 +71,6 @@ class Steps:
     pose_covariance: np.ndarray  # (K, 3, 3)
     twist_covariance: np.ndarray  # (K, 2, 2)
     floor_code: np.ndarray  # (K,) index into FloorAwareOdometry.floors of the interval before
-
-
-def _start_state(start: Sequence[float]) -> np.ndarray:
-    x, y, yaw = (float(v) for v in start)
-    return np.array([x, y, yaw, math.cos(yaw), math.sin(yaw)])
 
 
 def _outer_sum(d: np.ndarray) -> np.ndarray:
@@ -133,7 +128,7 @@ class FloorAwareOdometry:
                     moved[f, k] += sigma
                     sets.append(moved)
         self._params = np.ascontiguousarray(sets)  # (P, F, 3)
-        self._states = np.tile(_start_state(start), (len(sets), 1))
+        self._states = np.tile(start_state(start), (len(sets), 1))
         self.floor_code = self.code_of(floor) if floor is not None else 0
         if floor is not None and self.floor_code < 0:
             raise OdometryError(
@@ -156,12 +151,7 @@ class FloorAwareOdometry:
     @classmethod
     def nominal_of(cls, path: str | Path, **kwargs: object) -> FloorAwareOdometry:
         """From the ``nominal`` parameters a calibration.json records (no spread)."""
-        data = load_calibration_data(path)
-        nominal = data.get("nominal") if isinstance(data, Mapping) else None
-        if not isinstance(nominal, Mapping):
-            raise ParamsError(f"Could not read calibration {path}: it records no nominal "
-                              "parameters (written by an older floorcal, or by hand)")  # fmt: skip
-        return cls(Calibration.from_dict(nominal, f"{path} (nominal)"), **kwargs)  # type: ignore[arg-type]
+        return cls(nominal_of(load_calibration_data(path), str(path)), **kwargs)  # type: ignore[arg-type]
 
     # -- floors ------------------------------------------------------------------------
     @property

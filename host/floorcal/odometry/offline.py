@@ -18,10 +18,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from floorcal.calib.problem import interval_floors, session_wheel_increments
+from floorcal.calib.problem import session_wheel_increments
 from floorcal.classify.preprocess import DEFAULT_WINDOW
 from floorcal.log.session import FloorClasses, OdometryTrack, Session
 from floorcal.odometry.floor_aware import FloorAwareOdometry, OdometryError
+from floorcal.robot.kinematics import interval_floors
 
 CLASSIFIED_SOURCES = ("floorcal record",)
 """Session sources whose /floor/class comes from the colour board's classifier."""

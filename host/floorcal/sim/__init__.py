@@ -22,15 +22,12 @@ from floorcal.sim.simulate import (
     simulate_detailed,
 )
 from floorcal.sim.trajectory import (
-    FloorTruth,
     Plan,
     Primitive,
     TrajectoryConfig,
     TruePath,
-    integrate_odometry,
     plan_trajectory,
     render_path,
-    wheel_increments,
 )
 from floorcal.sim.world import (
     Circle,
@@ -56,7 +53,6 @@ __all__ = [
     "ColourSensorConfig",
     "EncoderConfig",
     "FloorRegion",
-    "FloorTruth",
     "LaserMount",
     "Material",
     "Plan",
@@ -73,7 +69,6 @@ __all__ = [
     "builtin_world_path",
     "cast_rays",
     "default_world",
-    "integrate_odometry",
     "load_world",
     "plan_trajectory",
     "render_path",
@@ -82,6 +77,5 @@ __all__ = [
     "simulate_detailed",
     "simulate_laser",
     "single_floor_world",
-    "wheel_increments",
     "world_from_dict",
 ]

@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from floorcal.log.session import ColourSamples
+from floorcal.sim.planar import distance_to_segments
 
 if TYPE_CHECKING:
     from floorcal.sim.trajectory import TruePath
@@ -195,7 +196,6 @@ def material_weights(world: World, points: np.ndarray, footprint_radius: float) 
     The footprint is a disc; a region boundary near it is treated as a straight
     line, so the part of the disc beyond it is a circular segment.
     """
-    from floorcal.sim.world import distance_to_segments  # world imports this module
 
     region_index = world.region_index_at(points)
     region_index = np.where(region_index < 0, 0, region_index)  # on the wall line: any

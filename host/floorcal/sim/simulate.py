@@ -23,6 +23,8 @@ import numpy as np
 from floorcal import __version__
 from floorcal.errors import FloorcalError
 from floorcal.log.session import FloorClasses, Session, WheelData
+from floorcal.robot.calibration import WheelParams
+from floorcal.robot.kinematics import wheel_increments
 from floorcal.sim.colour import (
     MATERIAL_NAMES,
     MATERIALS,
@@ -33,13 +35,11 @@ from floorcal.sim.colour import (
 )
 from floorcal.sim.laser import LaserMount, UrgModel, simulate_laser
 from floorcal.sim.trajectory import (
-    FloorTruth,
     PlanningError,
     TrajectoryConfig,
     TruePath,
     plan_trajectory,
     render_path,
-    wheel_increments,
 )
 from floorcal.sim.world import (
     World,
@@ -67,13 +67,13 @@ class SimError(FloorcalError):
 # The paper's Table III, dataset 1, for the two floors it drove on. The other
 # four materials have invented values of the same order (harder floors: wheels
 # sink less, so larger effective radii) so any of the six can be driven on.
-DEFAULT_FLOORS: dict[str, FloorTruth] = {
-    "carpet1": FloorTruth(0.0945349, 0.0960021, 2.79122),
-    "blue_rubber": FloorTruth(0.0961968, 0.0973374, 2.80303),
-    "lino": FloorTruth(0.0958, 0.0969, 2.7990),
-    "carpet2": FloorTruth(0.0947, 0.0961, 2.7895),
-    "marble": FloorTruth(0.0963, 0.0975, 2.8060),
-    "carpet3": FloorTruth(0.0950, 0.0964, 2.7930),
+DEFAULT_FLOORS: dict[str, WheelParams] = {
+    "carpet1": WheelParams(0.0945349, 0.0960021, 2.79122),
+    "blue_rubber": WheelParams(0.0961968, 0.0973374, 2.80303),
+    "lino": WheelParams(0.0958, 0.0969, 2.7990),
+    "carpet2": WheelParams(0.0947, 0.0961, 2.7895),
+    "marble": WheelParams(0.0963, 0.0975, 2.8060),
+    "carpet3": WheelParams(0.0950, 0.0964, 2.7930),
 }
 
 # Table III, dataset 1; the two lasers start 12 ms and 57 ms into the session
@@ -103,7 +103,7 @@ class SimConfig:
     duration: float = 350.0  # s, the paper's dataset length
     epoch: float = 1_700_000_000.0  # s, stamp of session time 0
     fine_step: float = 0.001  # s, truth integration step
-    floors: dict[str, FloorTruth] = field(default_factory=lambda: dict(DEFAULT_FLOORS))
+    floors: dict[str, WheelParams] = field(default_factory=lambda: dict(DEFAULT_FLOORS))
     lasers: list[LaserMount] = field(default_factory=lambda: list(DEFAULT_LASERS))
     laser_model: UrgModel = field(default_factory=UrgModel)
     encoder: EncoderConfig = field(default_factory=EncoderConfig)
@@ -340,7 +340,7 @@ def _apply_overrides(base: SimConfig, data: Any, root: Path) -> SimConfig:
             missing = {"left_radius", "right_radius", "inv_separation"} - set(values)
             if missing:
                 raise SimError(f"floors.{label}: missing key '{sorted(missing)[0]}'")
-            current = FloorTruth(1.0, 1.0, 1.0)
+            current = WheelParams(1.0, 1.0, 1.0)
         config.floors[label] = _override(current, values, f"floors.{label}")
     for key in ("laser_model", "encoder", "trajectory", "colour"):
         if key in data:
@@ -386,7 +386,7 @@ def _rng(seed: int, stream: int, name: str = "") -> np.random.Generator:
 
 def simulate_wheels(
     path: TruePath,
-    floor_truths: list[FloorTruth],
+    floor_truths: list[WheelParams],
     encoder: EncoderConfig,
     duration: float,
     epoch: float,
@@ -536,7 +536,7 @@ def _truth(config: SimConfig, start: tuple[float, float, float]) -> dict[str, An
     """True parameters in calibration.json's shape, plus a few small facts."""
     world = config.world
     return {
-        "floors": {label: config.floors[label].as_dict() for label in world.labels},
+        "floors": {label: config.floors[label].to_dict() for label in world.labels},
         "lasers": {m.name: m.as_dict() for m in config.lasers},
         "encoder_ticks_per_rev": config.encoder.ticks_per_rev,
         "floor_materials": dict(world.materials),

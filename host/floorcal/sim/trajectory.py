@@ -12,7 +12,8 @@ unobservable), the robot must cross floor boundaries, and the robot disc plus
 a margin must never touch a wall or obstacle. The plan is rendered into body
 velocities (v, w) per fine step and integrated with the midpoint rule of
 the paper's eq. 5 (docs/method.md), so the wheel rotations derived per step from
-the floor's (Rl, Rr, l) reproduce the path exactly through :func:`integrate_odometry`.
+the floor's (Rl, Rr, l) reproduce the path exactly through
+:func:`floorcal.robot.kinematics.integrate_reference`.
 """
 
 from __future__ import annotations
@@ -34,65 +35,6 @@ class PlanningError(ValueError):
 
 
 # ---------------------------------------------------------------- odometry
-
-
-@dataclass(frozen=True)
-class FloorTruth:
-    """True odometry parameters on one floor."""
-
-    left_radius: float  # Rl, m
-    right_radius: float  # Rr, m
-    inv_separation: float  # l = 1 / B, 1/m
-
-    @property
-    def separation(self) -> float:
-        """B, m."""
-        return 1.0 / self.inv_separation
-
-    def as_dict(self) -> dict[str, float]:
-        return {
-            "left_radius": self.left_radius,
-            "right_radius": self.right_radius,
-            "inv_separation": self.inv_separation,
-            "separation": self.separation,
-        }
-
-
-def wheel_increments(
-    v: np.ndarray,
-    w: np.ndarray,
-    dt: float,
-    left_radius: np.ndarray | float,
-    right_radius: np.ndarray | float,
-    inv_separation: np.ndarray | float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Wheel rotations (rad) per step that make body speeds v (m/s), w (rad/s).
-
-    Inverse of eq. 3-4: dL = v dt, dth = w dt.
-    """
-    half_turn = w * dt / (2.0 * inv_separation)  # (dth / l) / 2
-    dphi_left = (v * dt - half_turn) / left_radius
-    dphi_right = (v * dt + half_turn) / right_radius
-    return dphi_left, dphi_right
-
-
-def integrate_odometry(
-    dphi_left: np.ndarray,
-    dphi_right: np.ndarray,
-    left_radius: np.ndarray | float,
-    right_radius: np.ndarray | float,
-    inv_separation: np.ndarray | float,
-    start: tuple[float, float, float] = (0.0, 0.0, 0.0),
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Eq. 3-5 (docs/method.md): poses (x, y, th) from wheel rotations, one per step + 1."""
-    d_length = (dphi_right * right_radius + dphi_left * left_radius) / 2.0
-    d_theta = (dphi_right * right_radius - dphi_left * left_radius) * inv_separation
-    x0, y0, th0 = start
-    theta = th0 + np.concatenate([[0.0], np.cumsum(d_theta)])
-    heading = theta[:-1] + d_theta / 2.0
-    x = x0 + np.concatenate([[0.0], np.cumsum(d_length * np.cos(heading))])
-    y = y0 + np.concatenate([[0.0], np.cumsum(d_length * np.sin(heading))])
-    return x, y, theta
 
 
 # ---------------------------------------------------------------- planning

@@ -26,6 +26,7 @@ import numpy as np
 
 from floorcal.errors import FloorcalError
 from floorcal.sim.colour import MATERIAL_NAMES
+from floorcal.sim.planar import distance_to_segments
 from floorcal.yaml_file import first_unknown, nearest, read_yaml, unknown
 
 WORLDS_DIR = Path(__file__).resolve().parent / "worlds"
@@ -177,21 +178,6 @@ def points_in_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
             inside ^= straddles & (x < x_cross)
             xj, yj = xi, yi
     return inside
-
-
-def distance_to_segments(points: np.ndarray, segments: np.ndarray) -> np.ndarray:
-    """Distance (m) from each of (N, 2) points to the nearest of (M, 4) segments."""
-    a = segments[:, :2]
-    edge = segments[:, 2:] - a
-    length_sq = np.maximum(np.einsum("ij,ij->i", edge, edge), 1e-300)
-    result = np.empty(len(points))
-    chunk = max(1, 2_000_000 // max(len(segments), 1))
-    for start in range(0, len(points), chunk):
-        p = points[start : start + chunk, None, :]
-        along = np.clip(np.einsum("nmk,mk->nm", p - a, edge) / length_sq, 0.0, 1.0)
-        nearest = a + along[..., None] * edge
-        result[start : start + chunk] = np.sqrt(((p - nearest) ** 2).sum(axis=-1)).min(axis=1)
-    return result
 
 
 def _segments_cross(p1: np.ndarray, p2: np.ndarray, q1: np.ndarray, q2: np.ndarray) -> bool:

@@ -1,19 +1,16 @@
-"""Differential-drive odometry per floor region (the paper's eqs 3-5), compiled.
+"""The compiled differential-drive integrator (eqs 3-5, :mod:`floorcal.robot.kinematics`).
 
-For interval i with wheel rotations dphi_l, dphi_r (rad) on floor f:
-
-    dL  = (dphi_r * Rr + dphi_l * Rl) / 2
-    dth = (dphi_r * Rr - dphi_l * Rl) * l
-    x  += dL * cos(th + dth / 2);  y += dL * sin(th + dth / 2);  th += dth
-
-The heading is carried as a unit vector and rotated by dth/2 twice per
-interval, with sin/cos of the small half-angle from a series where that is
-exact to rounding; so a 350 s log at 50 Hz costs no trig call per interval.
+:func:`integrate_from` is the one integrator that the calibration's maps, the
+floor-aware odometry and the reports use. The heading is carried as a unit vector
+and rotated by dth/2 twice per interval, with sin/cos of the small half-angle from a
+series where that is exact to rounding; so a 350 s log at 50 Hz costs no trig call
+per interval. The tests hold it to :func:`floorcal.robot.kinematics.integrate_reference`.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numba as nb
 import numpy as np
@@ -36,9 +33,10 @@ STATE_SIZE = 5
 """An integration state: x, y, th, and the heading's unit vector (cos th, sin th)."""
 
 
-def start_state() -> np.ndarray:
-    """The state at the origin, heading 0: where every integration starts."""
-    return np.array([0.0, 0.0, 0.0, 1.0, 0.0])
+def start_state(pose: Sequence[float] = (0.0, 0.0, 0.0)) -> np.ndarray:
+    """The state at ``pose`` (x, y, yaw): where an integration starts."""
+    x, y, yaw = (float(v) for v in pose)
+    return np.array([x, y, yaw, math.cos(yaw), math.sin(yaw)])
 
 
 @nb.njit(cache=True, inline="always")
@@ -131,19 +129,3 @@ def body_increments(
     left = dphi[:, 0] * p[:, 0]
     right = dphi[:, 1] * p[:, 1]
     return 0.5 * (right + left), (right - left) * p[:, 2]
-
-
-def integrate_reference(
-    dphi: np.ndarray, floor_of_interval: np.ndarray, wheel_params: np.ndarray
-) -> np.ndarray:
-    """The same equations written out plainly with numpy (for tests)."""
-    p = np.asarray(wheel_params, dtype=np.float64).reshape(-1, 3)[floor_of_interval]
-    left = dphi[:, 0] * p[:, 0]
-    right = dphi[:, 1] * p[:, 1]
-    dl = 0.5 * (right + left)
-    dth = (right - left) * p[:, 2]
-    th = np.concatenate([[0.0], np.cumsum(dth)])
-    mid = th[:-1] + 0.5 * dth
-    x = np.concatenate([[0.0], np.cumsum(dl * np.cos(mid))])
-    y = np.concatenate([[0.0], np.cumsum(dl * np.sin(mid))])
-    return np.c_[x, y, th]
