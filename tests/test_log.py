@@ -13,7 +13,7 @@ from mcap_ros2.decoder import DecoderFactory
 from mcap_ros2.writer import Writer as Ros2Writer
 
 from conftest import make_session
-from floorcal.log import cdr
+from floorcal.log import cdr, messages
 from floorcal.log.mcap_io import LogError, describe, read_session, write_session
 from floorcal.log.schemas import (
     CLASS_TOPIC,
@@ -259,7 +259,7 @@ def test_reading_by_type_skips_the_rest(tmp_path: Path, session: Session) -> Non
 def test_floor_class_encoder_round_trips_through_the_reference_decoder(label: str) -> None:
     from mcap.records import Schema as McapSchema
 
-    data = cdr.encode_floor_class(1_700_000_123.456789, 5, label)
+    data = cdr.encoder(FLOOR_CLASS)(messages.floor_class(1_700_000_123.456789, 5, label))
     schema = McapSchema(id=1, name=FLOOR_CLASS, encoding="ros2msg",
                         data=SCHEMA_TEXT[FLOOR_CLASS].encode())  # fmt: skip
     ref = DecoderFactory().decoder_for("cdr", schema)(data)

@@ -22,7 +22,7 @@ from floorcal.calib.grid import GridSpec
 from floorcal.calib.params import ParameterLayout
 from floorcal.calib.scans import median_filter, scan_period, segment_ids
 from floorcal.errors import FloorcalError
-from floorcal.log.session import LaserScans, Session
+from floorcal.log.session import LaserScans, Session, SessionError
 from floorcal.robot.calibration import LASER_KEYS, WHEEL_KEYS
 from floorcal.robot.integrator import body_increments, integrate
 from floorcal.robot.kinematics import interval_floors
@@ -273,18 +273,11 @@ def _warn(messages: list[str], text: str) -> None:
 
 
 def session_wheel_increments(session: Session) -> tuple[np.ndarray, np.ndarray]:
-    """The wheel stamps in time order (repeated stamps dropped), (N + 1,), and the wheel
-    rotations between them, (N, 2) rad (left, right)."""
-    wheels = session.wheels
-    if wheels is None or len(wheels) < 2:
-        raise ProblemError(f"{session.source}: no wheel data (/wheels) to integrate odometry from")
-    order = np.argsort(wheels.stamps, kind="stable")
-    stamps = wheels.stamps[order]
-    position = wheels.position[order]
-    if not np.all(np.isfinite(position)):
-        raise ProblemError(f"{session.source}: /wheels has non-finite positions")
-    keep = np.concatenate([[True], np.diff(stamps) > 0])  # drop repeated stamps
-    return stamps[keep], np.diff(position[keep], axis=0)
+    """:meth:`Session.wheel_increments`, its error a :class:`ProblemError`."""
+    try:
+        return session.wheel_increments()
+    except SessionError as err:
+        raise ProblemError(str(err)) from None
 
 
 def merge_short_runs(

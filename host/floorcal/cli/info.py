@@ -25,6 +25,7 @@ def run(args: argparse.Namespace) -> int:
     from rich.table import Table
 
     from floorcal.log.mcap_io import describe
+    from floorcal.log.times import ns_to_seconds
 
     topics, metadata = describe(args.log)
     console = make_console()
@@ -32,12 +33,12 @@ def run(args: argparse.Namespace) -> int:
     for column in ("topic", "type", "messages", "rate (Hz)"):
         table.add_column(column, justify="right" if column[0] in "mr" else "left")
     for t in topics:
-        span_s = (t.last_ns - t.first_ns) * 1e-9
+        span_s = ns_to_seconds(t.last_ns - t.first_ns)
         rate = f"{(t.count - 1) / span_s:.1f}" if t.count > 1 and span_s > 0 else ""
         table.add_row(t.topic, t.type_name, str(t.count), rate)
     console.print(table)
     if topics:
-        span = (max(t.last_ns for t in topics) - min(t.first_ns for t in topics)) * 1e-9
+        span = ns_to_seconds(max(t.last_ns for t in topics) - min(t.first_ns for t in topics))
         console.print(f"duration: {span:.1f} s (log time)")
     for name, record in metadata.items():
         text = json.dumps(record)

@@ -1,16 +1,32 @@
-"""Fast CDR decoding of the heavy message types straight into numpy.
+"""The CDR wire format of session-log messages: the reference encoder, fast decoders.
 
-mcap-ros2-support decodes arrays element by element into Python lists, which
-costs seconds for a long log of laser scans. These decoders read the same
-bytes (XCDR1, plain CDR as written by ROS 2) with ``struct`` and
+Encoding: :func:`encoder` is mcap-ros2-support's reference CDR encoder built
+from floorcal's schema texts (:mod:`floorcal.log.schemas`), taking the
+messages of :mod:`floorcal.log.messages`. The stream writer, the odometry
+writer and ``rewrite_floor_class`` encode with it; ``write_session`` hands the
+messages to mcap-ros2-support's writer, which builds the same encoder from the
+same texts.
+
+Decoding: mcap-ros2-support decodes arrays element by element into Python
+lists, which costs seconds for a long log of laser scans. These decoders read
+the same bytes (XCDR1, plain CDR as written by ROS 2) with ``struct`` and
 ``np.frombuffer``; tests check them against mcap-ros2-support's decoder.
 """
 
 from __future__ import annotations
 
 import struct
+from collections.abc import Callable, Mapping
+from functools import cache
+from typing import Any
 
 import numpy as np
+
+# mcap-ros2-support's CDR encoder has no public name: this is the one place that imports it.
+from mcap_ros2._dynamic import serialize_dynamic
+
+from floorcal.log.schemas import ODOMETRY_SCHEMA_TEXT, SCHEMA_TEXT
+from floorcal.log.times import stamp_to_seconds
 
 _CDR_BE = 0x00
 _CDR_LE = 0x01
@@ -58,7 +74,7 @@ class CdrCursor:
 
     def stamp(self) -> float:
         sec, nanosec = self._unpack("iI", 4)
-        return sec + nanosec * 1e-9
+        return stamp_to_seconds(sec, nanosec)
 
     def float32s(self, count: int) -> tuple[float, ...]:
         return self._unpack(f"{count}f", 4)
@@ -131,14 +147,9 @@ def decode_floor_class(data: bytes | memoryview) -> tuple[float, int, str]:
     return stamp, class_id, cur.string()
 
 
-def encode_floor_class(stamp: float, class_id: int, label: str) -> bytes:
-    """floorcal_msgs/FloorClass as little-endian CDR (the inverse of decode_floor_class)."""
-    ns = round(stamp * 1e9)
-    out = bytearray(b"\x00\x01\x00\x00")  # CDR_LE encapsulation, options 0
-    out += struct.pack("<iI", ns // 1_000_000_000, ns % 1_000_000_000)
-    out += struct.pack("<I", 1) + b"\x00"  # empty frame_id: length 1, terminating NUL
-    out += struct.pack("<B", class_id)
-    out += b"\x00" * (-(len(out) - 4) % 4)  # align the string length to 4
-    text = label.encode("utf-8")
-    out += struct.pack("<I", len(text) + 1) + text + b"\x00"
-    return bytes(out)
+@cache  # built once per type: parsing the schema text is the slow part
+def encoder(type_name: str) -> Callable[[Mapping[str, Any]], bytes]:
+    """The reference CDR encoder (little-endian) of ``type_name``, a type of
+    ``SCHEMA_TEXT`` or ``ODOMETRY_SCHEMA_TEXT``."""
+    text = SCHEMA_TEXT.get(type_name) or ODOMETRY_SCHEMA_TEXT[type_name]
+    return serialize_dynamic(type_name, text)[type_name]

@@ -1,7 +1,8 @@
 """Write and read session logs (docs/log_format.md): the one owner of the MCAP format.
 
-Writing goes through mcap-ros2-support's writer, so every message is encoded by
-the reference CDR encoder from the schema texts in :mod:`floorcal.log.schemas`.
+Writing goes through mcap-ros2-support's writer: every message, built from a row
+of the session's arrays by :mod:`floorcal.log.messages`, is encoded by the
+reference CDR encoder from the schema texts in :mod:`floorcal.log.schemas`.
 Reading streams the raw records with ``mcap`` and decodes the known types with
 :mod:`floorcal.log.cdr` into arrays, one container per topic.
 """
@@ -14,7 +15,7 @@ import os
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, BinaryIO, TypeVar
 
 import numpy as np
 from mcap.reader import make_reader
@@ -26,7 +27,8 @@ from mcap_ros2.writer import Writer as Ros2Writer
 import floorcal
 from floorcal.atomic import replacing
 from floorcal.errors import FloorcalError, os_reason
-from floorcal.log import cdr
+from floorcal.log import cdr, messages
+from floorcal.log.messages import RosMessage
 from floorcal.log.schemas import (
     CLASS_TOPIC,
     COLOUR_SAMPLE,
@@ -47,6 +49,7 @@ from floorcal.log.session import (
     Session,
     WheelData,
 )
+from floorcal.log.times import seconds_to_ns
 
 KNOWN_TYPES = (JOINT_STATE, LASER_SCAN, COLOUR_SAMPLE, FLOOR_CLASS)
 T = TypeVar("T")
@@ -59,75 +62,45 @@ class LogError(FloorcalError):
 # ---------------------------------------------------------------- writing
 
 
-def _stamp(t: float) -> dict[str, int]:
-    ns = round(t * 1e9)
-    return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
-
-
-def _header(t: float, frame_id: str = "") -> dict[str, Any]:
-    return {"stamp": _stamp(t), "frame_id": frame_id}
-
-
-def _wheel_messages(w: WheelData) -> Iterator[tuple[float, dict[str, Any]]]:
-    names = list(WHEEL_NAMES)
+def _wheel_messages(w: WheelData) -> Iterator[tuple[float, RosMessage]]:
     for k in range(len(w)):
-        msg = {
-            "header": _header(float(w.stamps[k])),
-            "name": names,
-            "position": w.position[k].tolist(),
-            "velocity": w.velocity[k].tolist() if w.velocity is not None else [],
-            "effort": [],
-        }
-        yield float(w.stamps[k]), msg
+        t = float(w.stamps[k])
+        velocity = w.velocity[k] if w.velocity is not None else None
+        yield t, messages.joint_state(t, w.position[k], velocity)
 
 
-def _scan_messages(s: LaserScans) -> Iterator[tuple[float, dict[str, Any]]]:
-    fixed = {
-        "angle_min": s.angle_min,
-        "angle_max": s.angle_max,
-        "angle_increment": s.angle_increment,
-        "time_increment": s.time_increment,
-        "scan_time": s.scan_time,
-        "range_min": s.range_min,
-        "range_max": s.range_max,
-        "intensities": [],
-    }
+def _scan_messages(s: LaserScans) -> Iterator[tuple[float, RosMessage]]:
     for k in range(len(s)):
         t = float(s.stamps[k])
-        yield t, {"header": _header(t, s.frame_id), "ranges": s.ranges[k].tolist(), **fixed}
+        msg = messages.laser_scan(
+            t,
+            s.frame_id,
+            s.ranges[k],
+            angle_min=s.angle_min,
+            angle_increment=s.angle_increment,
+            range_min=s.range_min,
+            range_max=s.range_max,
+            scan_time=s.scan_time,
+            time_increment=s.time_increment,
+        )
+        yield t, msg
 
 
-def _colour_messages(c: ColourSamples) -> Iterator[tuple[float, dict[str, Any]]]:
+def _colour_messages(c: ColourSamples) -> Iterator[tuple[float, RosMessage]]:
     for k in range(len(c)):
         t = float(c.stamps[k])
-        red, green, blue, clear = (float(v) for v in c.rgbc[k])
-        yield (
-            t,
-            {
-                "header": _header(t),
-                "red": red,
-                "green": green,
-                "blue": blue,
-                "clear": clear,
-                "leds_on": bool(c.leds_on[k]),
-            },
-        )
+        yield t, messages.colour_sample(t, c.rgbc[k], bool(c.leds_on[k]))
 
 
-def _class_messages(f: FloorClasses) -> Iterator[tuple[float, dict[str, Any]]]:
+def _class_messages(f: FloorClasses) -> Iterator[tuple[float, RosMessage]]:
     for k in range(len(f)):
         t = float(f.stamps[k])
-        yield (
-            t,
-            {
-                "header": _header(t),
-                "class_id": int(f.class_id[k]),
-                "label": str(f.labels[k]),
-            },
-        )
+        yield t, messages.floor_class(t, int(f.class_id[k]), str(f.labels[k]))
 
 
-def _metadata_strings(info: dict[str, Any]) -> dict[str, str]:
+def metadata_strings(info: dict[str, Any]) -> dict[str, str]:
+    """The ``floorcal.session`` metadata record of ``info``: strings as they are, other
+    values as JSON (what the reader parses back)."""
     return {k: v if isinstance(v, str) else json.dumps(v) for k, v in info.items()}
 
 
@@ -137,7 +110,7 @@ def write_session(path: str | os.PathLike[str], session: Session) -> None:
     An existing file at ``path`` is replaced only once the new log is complete.
     """
     path = Path(path)
-    streams: list[tuple[str, str, Iterator[tuple[float, dict[str, Any]]]]] = []
+    streams: list[tuple[str, str, Iterator[tuple[float, RosMessage]]]] = []
     if session.wheels is not None:
         streams.append((WHEELS_TOPIC, JOINT_STATE, _wheel_messages(session.wheels)))
     for scans in session.lasers.values():
@@ -154,10 +127,10 @@ def write_session(path: str | os.PathLike[str], session: Session) -> None:
                 name: writer.register_msgdef(name, SCHEMA_TEXT[name]) for name in KNOWN_TYPES
             }
             # Messages go out in time order across topics, as a recorder would write them.
-            for t, i, msg in merge_by_time([messages for _, _, messages in streams]):
+            for t, i, msg in merge_by_time([stream for _, _, stream in streams]):
                 topic, type_name, _ = streams[i]
-                writer.write_message(topic, schemas[type_name], msg, log_time=round(t * 1e9))
-            writer.add_metadata(SESSION_METADATA, _metadata_strings(session.info))
+                writer.write_message(topic, schemas[type_name], msg, log_time=seconds_to_ns(t))
+            writer.add_metadata(SESSION_METADATA, metadata_strings(session.info))
             if session.truth is not None:
                 writer.add_metadata(TRUTH_METADATA, {"json": json.dumps(session.truth)})
             writer.finish()
@@ -192,7 +165,8 @@ class TopicInfo:
     last_ns: int  # log_time of the last message
 
 
-def _open(path: Path):
+def open_log(path: Path) -> BinaryIO:
+    """``path`` opened for reading, or a LogError naming it."""
     try:
         return open(path, "rb")
     except OSError as err:
@@ -202,7 +176,8 @@ def _open(path: Path):
 MCAP_MAGIC = b"\x89MCAP0\r\n"  # opens and closes every complete MCAP file
 
 
-def _check_magic(path: Path, stream) -> None:
+def check_mcap(path: Path, stream: BinaryIO) -> None:
+    """A LogError unless ``stream`` (of ``path``) opens and closes with the MCAP magic."""
     head = stream.read(8)
     if head[:5] != MCAP_MAGIC[:5]:
         raise LogError(f"Could not read log {path}: not an MCAP file")
@@ -221,7 +196,8 @@ def _check_magic(path: Path, stream) -> None:
         )
 
 
-def _corrupt(path: Path, err: BaseException) -> LogError:
+def corrupt_error(path: Path, err: BaseException) -> LogError:
+    """The LogError of ``path`` whose bytes the MCAP reader refused with ``err``."""
     text = str(err) or type(err).__name__
     return LogError(f"Could not read log {path}: truncated or corrupt MCAP ({text})")
 
@@ -233,8 +209,8 @@ def describe(path: str | os.PathLike[str]) -> tuple[list[TopicInfo], dict[str, d
     spans: dict[int, list[int]] = {}
     channels: dict[int, tuple[str, str]] = {}
     metadata: dict[str, dict[str, str]] = {}
-    with _open(path) as stream:
-        _check_magic(path, stream)
+    with open_log(path) as stream:
+        check_mcap(path, stream)
         try:
             reader = make_reader(stream)
             for schema, channel, message in reader.iter_messages():
@@ -246,7 +222,7 @@ def describe(path: str | os.PathLike[str]) -> tuple[list[TopicInfo], dict[str, d
             for record in reader.iter_metadata():
                 metadata[record.name] = dict(record.metadata)
         except Exception as err:  # the parsing libraries raise many kinds on bad bytes
-            raise _corrupt(path, err) from None
+            raise corrupt_error(path, err) from None
     topics = [
         TopicInfo(channels[c][0], channels[c][1], counts[c], spans[c][0], spans[c][1])
         for c in sorted(channels)
@@ -279,8 +255,8 @@ def read_session(
     wanted = set(topics) if topics is not None else None
     acc: dict[int, _Accumulator] = {}
     metadata: dict[str, dict[str, str]] = {}
-    with _open(path) as stream:
-        _check_magic(path, stream)
+    with open_log(path) as stream:
+        check_mcap(path, stream)
         try:
             reader = make_reader(stream)
             if types is not None:
@@ -302,7 +278,7 @@ def read_session(
         except LogError:
             raise
         except Exception as err:  # mcap, zstd and lz4 raise many kinds on bad bytes
-            raise _corrupt(path, err) from None
+            raise corrupt_error(path, err) from None
     return _assemble(path, acc.values(), metadata)
 
 
@@ -593,8 +569,9 @@ def rewrite_floor_class(
     unchanged; ``info`` entries are added to the ``floorcal.session`` metadata.
     ``dest`` may be ``src``: the new file replaces it only once complete.
     """
+    encode = cdr.encoder(FLOOR_CLASS)
     new_messages = [
-        (round(float(t) * 1e9), cdr.encode_floor_class(float(t), int(c), str(lab)))
+        (seconds_to_ns(t), encode(messages.floor_class(float(t), int(c), str(lab))))
         for t, c, lab in zip(decisions.stamps, decisions.class_id, decisions.labels, strict=True)
     ]
     topic = AddedTopic(CLASS_TOPIC, FLOOR_CLASS, SCHEMA_TEXT[FLOOR_CLASS], new_messages)

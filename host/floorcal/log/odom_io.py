@@ -2,18 +2,12 @@
 
 An :class:`~floorcal.log.session.OdometryTrack` is planar (x, y, yaw; forward
 speed and turn rate); its messages are the standard 3-D ones with z, roll and
-pitch zero: position (x, y, 0), orientation the quaternion of ``yaw`` about z,
-twist linear (v, 0, 0) and angular (0, 0, w), and 6x6 row-major covariances
-over (x, y, z, roll, pitch, yaw) holding the planar blocks at the rows and
-columns of x, y, yaw (pose) and linear.x, angular.z (twist), zeros elsewhere.
-The schema texts are :data:`floorcal.log.schemas.ODOMETRY_SCHEMA_TEXT`; messages
-are encoded by mcap-ros2-support's reference CDR encoder from them.
-
-The message builders here are the one implementation: :func:`write_with_odometry`
-(adding tracks to a finished log) and :class:`floorcal.log.stream_writer.StreamWriter`
-(writing them live) both use them. Times are ``header.stamp`` in seconds; logs
-written here set ``log_time = publish_time = header.stamp``, as every log
-floorcal writes (docs/log_format.md).
+pitch zero, built by :mod:`floorcal.log.messages` (which
+:class:`floorcal.log.stream_writer.StreamWriter` uses too, writing them live) and
+encoded by the reference CDR encoder (:func:`floorcal.log.cdr.encoder`) from
+:data:`floorcal.log.schemas.ODOMETRY_SCHEMA_TEXT`. Times are ``header.stamp`` in
+seconds; logs written here set ``log_time = publish_time = header.stamp``, as
+every log floorcal writes (docs/log_format.md).
 """
 
 from __future__ import annotations
@@ -21,26 +15,26 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Callable, Collection, Iterator, Sequence
-from functools import cache
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from mcap.reader import make_reader
-from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic
+from mcap_ros2._dynamic import generate_dynamic
 
 from floorcal.atomic import check_writable
 from floorcal.errors import os_reason
+from floorcal.log import cdr
 from floorcal.log.mcap_io import (
     AddedTopic,
     LogError,
-    _check_magic,
-    _corrupt,
-    _open,
-    _stamp,
+    check_mcap,
     copy_log,
+    corrupt_error,
     merge_by_time,
+    open_log,
 )
+from floorcal.log.messages import POSE_AXES, TWIST_AXES, RosMessage, Transform, odometry, tf_message
 from floorcal.log.schemas import (
     ODOM_TOPIC,
     ODOMETRY,
@@ -51,102 +45,9 @@ from floorcal.log.schemas import (
     TF_TOPIC,
 )
 from floorcal.log.session import OdometryTrack
-
-Transform = tuple[str, str, float, float, float]
-"""One planar transform: (parent frame, child frame, x (m), y (m), yaw (rad))."""
-
-_POSE_AXES = (0, 1, 5)  # x, y, yaw among (x, y, z, roll, pitch, yaw)
-_TWIST_AXES = (0, 5)  # linear.x, angular.z among (linear xyz, angular xyz)
-
-
-# ---------------------------------------------------------------- messages
-
-
-def yaw_quaternion(yaw: float) -> dict[str, float]:
-    """The unit quaternion of a rotation by ``yaw`` (rad) about z."""
-    half = 0.5 * float(yaw)
-    return {"x": 0.0, "y": 0.0, "z": math.sin(half), "w": math.cos(half)}
-
-
-def quaternion_yaw(x: float, y: float, z: float, w: float) -> float:
-    """The rotation about z (rad, in (-pi, pi]) of a quaternion (its yaw, roll-pitch-yaw)."""
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-
-
-def _embedded(block: Any, axes: tuple[int, ...]) -> list[float]:
-    """A planar covariance block placed at ``axes`` of a row-major 6x6, zeros elsewhere."""
-    full = np.zeros((6, 6))
-    full[np.ix_(axes, axes)] = np.asarray(block, dtype=np.float64).reshape(len(axes), len(axes))
-    return full.ravel().tolist()
-
-
-def _planar(covariance: Any, axes: tuple[int, ...]) -> np.ndarray:
-    return np.asarray(covariance, dtype=np.float64).reshape(6, 6)[np.ix_(axes, axes)]
-
-
-def odometry_message(
-    stamp_s: float,
-    frame_id: str,
-    child_frame_id: str,
-    pose: Sequence[float],
-    twist: Sequence[float],
-    pose_covariance: Any,
-    twist_covariance: Any,
-) -> dict[str, Any]:
-    """A ``nav_msgs/Odometry`` message dict from planar values (see the module docstring).
-
-    ``pose`` = (x, y, yaw), ``twist`` = (linear.x, angular.z), covariances 3x3
-    over (x, y, yaw) and 2x2 over (linear.x, angular.z).
-    """
-    x, y, yaw = (float(v) for v in pose)
-    v, w = (float(u) for u in twist)
-    return {
-        "header": {"stamp": _stamp(stamp_s), "frame_id": str(frame_id)},
-        "child_frame_id": str(child_frame_id),
-        "pose": {
-            "pose": {"position": {"x": x, "y": y, "z": 0.0}, "orientation": yaw_quaternion(yaw)},
-            "covariance": _embedded(pose_covariance, _POSE_AXES),
-        },
-        "twist": {
-            "twist": {
-                "linear": {"x": v, "y": 0.0, "z": 0.0},
-                "angular": {"x": 0.0, "y": 0.0, "z": w},
-            },
-            "covariance": _embedded(twist_covariance, _TWIST_AXES),
-        },
-    }
-
-
-def transform_stamped(
-    stamp_s: float, parent: str, child: str, x: float, y: float, yaw: float
-) -> dict[str, Any]:
-    """A ``geometry_msgs/TransformStamped`` dict: ``child`` at (x, y, 0), yaw about z."""
-    return {
-        "header": {"stamp": _stamp(stamp_s), "frame_id": str(parent)},
-        "child_frame_id": str(child),
-        "transform": {
-            "translation": {"x": float(x), "y": float(y), "z": 0.0},
-            "rotation": yaw_quaternion(yaw),
-        },
-    }
-
-
-def tf_message(stamp_s: float, transforms: Sequence[Transform]) -> dict[str, Any]:
-    """A ``tf2_msgs/TFMessage`` dict, every transform stamped ``stamp_s``."""
-    return {"transforms": [transform_stamped(stamp_s, *t) for t in transforms]}
-
-
-@cache
-def encoder(type_name: str) -> Callable[[Any], bytes]:
-    """The reference CDR encoder of ``ODOMETRY`` or ``TF_MESSAGE`` (built once)."""
-    return serialize_dynamic(type_name, ODOMETRY_SCHEMA_TEXT[type_name])[type_name]
-
+from floorcal.log.times import ns_to_seconds, seconds_to_ns, stamp_to_seconds
 
 # ---------------------------------------------------------------- writing
-
-
-def _ns(t: float) -> int:
-    return round(float(t) * 1e9)
 
 
 def _check_track(dest: Path, track: OdometryTrack) -> None:
@@ -218,9 +119,9 @@ def _check_plan(
         publisher[child] = source
 
 
-def _encoded(dest: Path, type_name: str, topic: str, message: dict[str, Any]) -> bytes:
+def _encoded(dest: Path, type_name: str, topic: str, message: RosMessage) -> bytes:
     try:
-        return encoder(type_name)(message)
+        return cdr.encoder(type_name)(message)
     except Exception as err:  # the encoder raises several kinds on values it cannot take
         raise LogError(
             f"Could not write log {dest}: cannot encode a {type_name} message on {topic} ({err})"
@@ -234,7 +135,7 @@ def _rows(track: OdometryTrack) -> np.ndarray:
 def _odometry_stream(dest: Path, track: OdometryTrack) -> Iterator[tuple[int, bytes]]:
     for k in _rows(track):
         t = float(track.stamps[k])
-        msg = odometry_message(
+        msg = odometry(
             t,
             track.frame_id,
             track.child_frame_id,
@@ -243,7 +144,7 @@ def _odometry_stream(dest: Path, track: OdometryTrack) -> Iterator[tuple[int, by
             track.pose_covariance[k],
             track.twist_covariance[k],
         )
-        yield _ns(t), _encoded(dest, ODOMETRY, track.topic, msg)
+        yield seconds_to_ns(t), _encoded(dest, ODOMETRY, track.topic, msg)
 
 
 def _tf_stream(dest: Path, track: OdometryTrack) -> Iterator[tuple[int, bytes]]:
@@ -251,7 +152,7 @@ def _tf_stream(dest: Path, track: OdometryTrack) -> Iterator[tuple[int, bytes]]:
         t = float(track.stamps[k])
         x, y, yaw = (float(v) for v in track.pose[k])
         msg = tf_message(t, [(track.frame_id, track.child_frame_id, x, y, yaw)])
-        yield _ns(t), _encoded(dest, TF_MESSAGE, TF_TOPIC, msg)
+        yield seconds_to_ns(t), _encoded(dest, TF_MESSAGE, TF_TOPIC, msg)
 
 
 def written_topics(
@@ -340,12 +241,12 @@ def write_with_odometry(
     for track in tracks:
         _check_track(dest, track)
     check_writable(dest, "log", LogError)
-    with _open(src) as stream:
-        _check_magic(src, stream)
+    with open_log(src) as stream:
+        check_mcap(src, stream)
         try:
             first_src = _first_log_time(stream)
         except Exception as err:  # mcap, zstd and lz4 raise many kinds on bad bytes
-            raise _corrupt(src, err) from None
+            raise corrupt_error(src, err) from None
 
     added = [
         AddedTopic(t.topic, ODOMETRY, ODOMETRY_SCHEMA_TEXT[ODOMETRY], _odometry_stream(dest, t))
@@ -356,11 +257,11 @@ def write_with_odometry(
         tf = ((t, data) for t, _, data in merge_by_time(tf_streams))
         added.append(AddedTopic(TF_TOPIC, TF_MESSAGE, ODOMETRY_SCHEMA_TEXT[TF_MESSAGE], tf))
     if static_transforms:
-        firsts = [_ns(np.min(t.stamps)) for t in tracks if len(t)]
+        firsts = [seconds_to_ns(np.min(t.stamps)) for t in tracks if len(t)]
         if first_src is not None:
             firsts.append(first_src)
         start_ns = min(firsts, default=0)
-        msg = tf_message(start_ns * 1e-9, static_transforms)
+        msg = tf_message(ns_to_seconds(start_ns), static_transforms)
         data = _encoded(dest, TF_MESSAGE, TF_STATIC_TOPIC, msg)
         added.append(
             AddedTopic(
@@ -378,7 +279,7 @@ def write_with_odometry(
     except OSError as err:
         raise LogError(f"Could not write log {dest}: {os_reason(err)}") from None
     except Exception as err:  # the MCAP reader's exceptions on bad bytes in src
-        raise _corrupt(src, err) from None
+        raise corrupt_error(src, err) from None
 
 
 # ---------------------------------------------------------------- reading
@@ -395,8 +296,8 @@ def read_odometry(path: str | os.PathLike[str], topic: str = ODOM_TOPIC) -> Odom
     path = Path(path)
     rows: list[tuple[float, list[float], list[float], np.ndarray, np.ndarray]] = []
     frames: set[tuple[str, str]] = set()
-    with _open(path) as stream:
-        _check_magic(path, stream)
+    with open_log(path) as stream:
+        check_mcap(path, stream)
         try:
             reader = make_reader(stream)
             summary = reader.get_summary()
@@ -427,7 +328,7 @@ def read_odometry(path: str | os.PathLike[str], topic: str = ODOM_TOPIC) -> Odom
         except LogError:
             raise
         except Exception as err:  # mcap, zstd and lz4 raise many kinds on bad bytes
-            raise _corrupt(path, err) from None
+            raise corrupt_error(path, err) from None
     if not rows:
         raise LogError(f"Could not read log {path}: no messages on topic {topic}")
     if len(frames) != 1:
@@ -464,8 +365,17 @@ def _decoder(path: Path, schema: Any, channel: Any) -> Callable[[bytes], Any]:
     return generate_dynamic(type_name, schema.data.decode())[type_name]
 
 
+def quaternion_yaw(x: float, y: float, z: float, w: float) -> float:
+    """The rotation about z (rad, in (-pi, pi]) of a quaternion (its yaw, roll-pitch-yaw)."""
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def _planar(covariance: Any, axes: tuple[int, ...]) -> np.ndarray:
+    return np.asarray(covariance, dtype=np.float64).reshape(6, 6)[np.ix_(axes, axes)]
+
+
 def _planar_row(msg: Any) -> tuple[float, list[float], list[float], np.ndarray, np.ndarray]:
-    stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+    stamp = stamp_to_seconds(msg.header.stamp.sec, msg.header.stamp.nanosec)
     p, q = msg.pose.pose.position, msg.pose.pose.orientation
     pose = [p.x, p.y, quaternion_yaw(q.x, q.y, q.z, q.w)]
     twist = [msg.twist.twist.linear.x, msg.twist.twist.angular.z]
@@ -473,6 +383,6 @@ def _planar_row(msg: Any) -> tuple[float, list[float], list[float], np.ndarray, 
         stamp,
         pose,
         twist,
-        _planar(msg.pose.covariance, _POSE_AXES),
-        _planar(msg.twist.covariance, _TWIST_AXES),
+        _planar(msg.pose.covariance, POSE_AXES),
+        _planar(msg.twist.covariance, TWIST_AXES),
     )

@@ -19,6 +19,7 @@ import numpy as np
 
 from floorcal.errors import FloorcalError, os_reason
 from floorcal.log.session import LaserScans, Session, WheelData
+from floorcal.log.times import stamp_to_seconds
 
 LASER_SCAN = "sensor_msgs/msg/LaserScan"
 JOINT_STATE = "sensor_msgs/msg/JointState"
@@ -203,7 +204,7 @@ class _Topic:
 
 
 def _stamp(header: Any) -> float:
-    return float(header.stamp.sec) + float(header.stamp.nanosec) * 1e-9
+    return stamp_to_seconds(header.stamp.sec, header.stamp.nanosec)
 
 
 def read_bag(path: str | os.PathLike[str], mapping: BagMapping | None = None) -> Session:

@@ -12,6 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from floorcal.errors import FloorcalError
+
 WHEEL_NAMES = ("left_wheel", "right_wheel")
 
 
@@ -140,3 +142,22 @@ class Session:
     info: dict[str, Any] = field(default_factory=dict)  # floorcal.session metadata
     truth: dict[str, Any] | None = None  # floorcal.truth metadata (simulated logs)
     source: str = field(default="in-memory session", compare=False)
+
+    def wheel_increments(self) -> tuple[np.ndarray, np.ndarray]:
+        """The wheel stamps in time order (repeated stamps dropped), (N + 1,), and the wheel
+        rotations between them, (N, 2) rad (left, right): what odometry integrates."""
+        wheels = self.wheels
+        if wheels is None or len(wheels) < 2:
+            raise SessionError(f"{self.source}: no wheel data (/wheels) to integrate odometry "
+                               "from")  # fmt: skip
+        order = np.argsort(wheels.stamps, kind="stable")
+        stamps = wheels.stamps[order]
+        position = wheels.position[order]
+        if not np.all(np.isfinite(position)):
+            raise SessionError(f"{self.source}: /wheels has non-finite positions")
+        keep = np.concatenate([[True], np.diff(stamps) > 0])  # drop repeated stamps
+        return stamps[keep], np.diff(position[keep], axis=0)
+
+
+class SessionError(FloorcalError):
+    """A session whose data cannot be used as asked; the message names its source."""

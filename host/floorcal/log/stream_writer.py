@@ -1,10 +1,11 @@
 """Write a session log while it is recorded: the streaming side of :mod:`floorcal.log.mcap_io`.
 
 Same format as :func:`floorcal.log.mcap_io.write_session` (docs/log_format.md):
-the schema texts of :mod:`floorcal.log.schemas`, messages encoded by
-mcap-ros2-support's reference CDR encoder from those texts, zstd chunks with
-message indexes, a summary section and CRCs when closed. What differs is what a
-recording needs:
+the schema texts of :mod:`floorcal.log.schemas`; each message built by
+:mod:`floorcal.log.messages` from the same row as ``write_session`` would build
+it, encoded by mcap-ros2-support's reference CDR encoder
+(:func:`floorcal.log.cdr.encoder`); zstd chunks with message indexes, a summary
+section and CRCs when closed. What differs is what a recording needs:
 
 - the ``floorcal.session`` metadata is written right after the header, so a
   file cut off by a crash or a power loss keeps it;
@@ -15,10 +16,10 @@ recording needs:
 - :meth:`StreamWriter.close` writes the last chunk, the summary and the footer.
 
 Odometry (:meth:`StreamWriter.odometry`, ``nav_msgs/Odometry``) and transforms
-(:meth:`StreamWriter.transforms`, ``/tf`` and ``/tf_static``) use the message
-builders of :mod:`floorcal.log.odom_io`; their schemas are registered when the
-first such message is written, so a recording without them holds exactly the
-session-log schemas.
+(:meth:`StreamWriter.transforms`, ``/tf`` and ``/tf_static``) are the messages
+:func:`floorcal.log.odom_io.write_with_odometry` writes; their schemas are
+registered when the first such message is written, so a recording without them
+holds exactly the session-log schemas.
 
 The writer is not thread-safe: the recorder calls it from one writer thread.
 """
@@ -34,12 +35,12 @@ from typing import IO, Any
 
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType
 from mcap.writer import Writer as McapWriter
-from mcap_ros2._dynamic import serialize_dynamic
 
 import floorcal
 from floorcal.errors import os_reason
-from floorcal.log import odom_io
-from floorcal.log.mcap_io import KNOWN_TYPES, LogError, _metadata_strings, _stamp
+from floorcal.log import cdr, messages
+from floorcal.log.mcap_io import KNOWN_TYPES, LogError, metadata_strings
+from floorcal.log.messages import RosMessage, Transform
 from floorcal.log.schemas import (
     CLASS_TOPIC,
     COLOUR_SAMPLE,
@@ -57,16 +58,12 @@ from floorcal.log.schemas import (
     TF_TOPIC,
     WHEELS_TOPIC,
 )
-from floorcal.log.session import WHEEL_NAMES
+from floorcal.log.times import seconds_to_ns
 
 FLUSH_S = 1.0
 """Most seconds of recorded data a crash can lose."""
 CHUNK_BYTES = 256 * 1024
 """Uncompressed size at which a chunk is closed early (a second of two lasers is ~60 KB)."""
-
-
-def _ns(t: float) -> int:
-    return max(0, round(t * 1e9))
 
 
 class StreamWriter:
@@ -104,15 +101,12 @@ class StreamWriter:
         self._mcap.start(
             profile="ros2", library=f"{LIBRARY_IDENTIFIER} floorcal/{floorcal.__version__}"
         )
-        self._schemas: dict[str, int] = {}
-        self._encoders: dict[str, Any] = {}
-        for name in KNOWN_TYPES:
-            self._schemas[name] = self._mcap.register_schema(
-                name, "ros2msg", SCHEMA_TEXT[name].encode()
-            )
-            self._encoders[name] = serialize_dynamic(name, SCHEMA_TEXT[name])[name]
+        self._schemas: dict[str, int] = {
+            name: self._mcap.register_schema(name, "ros2msg", SCHEMA_TEXT[name].encode())
+            for name in KNOWN_TYPES
+        }
         self._channels: dict[str, tuple[int, str]] = {}  # topic -> (channel id, type)
-        self._mcap.add_metadata(SESSION_METADATA, _metadata_strings(info))
+        self._mcap.add_metadata(SESSION_METADATA, metadata_strings(info))
         self._last_flush = time.monotonic()
         self.flush()
 
@@ -125,7 +119,6 @@ class StreamWriter:
             sid = self._schemas[type_name] = self._mcap.register_schema(
                 type_name, "ros2msg", text.encode()
             )
-            self._encoders[type_name] = odom_io.encoder(type_name)
         return sid
 
     def _channel(self, topic: str, type_name: str, metadata: dict[str, str] | None = None) -> int:
@@ -146,19 +139,15 @@ class StreamWriter:
         self,
         topic: str,
         type_name: str,
-        stamp_s: float,
         log_s: float,
-        msg: Any,
+        msg: RosMessage,
         metadata: dict[str, str] | None = None,
     ) -> None:
         cid = self._channel(topic, type_name, metadata)
-        data = self._encoders[type_name](msg)
-        log_ns = _ns(log_s + self.stamp_epoch)
+        data = cdr.encoder(type_name)(msg)
+        log_ns = max(0, seconds_to_ns(log_s + self.stamp_epoch))  # MCAP times are unsigned
         self._mcap.add_message(cid, log_ns, data, log_ns)
         self.messages += 1
-
-    def _header(self, t: float, frame_id: str = "") -> dict[str, Any]:
-        return {"stamp": _stamp(t + self.stamp_epoch), "frame_id": frame_id}
 
     def wheels(
         self,
@@ -168,15 +157,10 @@ class StreamWriter:
         velocity: tuple[float, float] | None = None,
     ) -> None:
         """One /wheels JointState: cumulative angles (rad), velocities (rad/s) when known."""
-        vel = list(velocity) if velocity is not None and all(map(math.isfinite, velocity)) else []
-        msg = {
-            "header": self._header(stamp_s),
-            "name": list(WHEEL_NAMES),
-            "position": list(position),
-            "velocity": vel,
-            "effort": [],
-        }
-        self._write(WHEELS_TOPIC, JOINT_STATE, stamp_s, log_s, msg)
+        if velocity is not None and not all(map(math.isfinite, velocity)):
+            velocity = None  # a velocity the device could not give: left out
+        msg = messages.joint_state(stamp_s + self.stamp_epoch, position, velocity)
+        self._write(WHEELS_TOPIC, JOINT_STATE, log_s, msg)
 
     def scan(
         self,
@@ -194,38 +178,28 @@ class StreamWriter:
         time_increment: float,
     ) -> None:
         """One LaserScan on ``topic`` (ranges in m; NaN/inf for no return)."""
-        values = [float(r) for r in ranges]
-        msg = {
-            "header": self._header(stamp_s, frame_id),
-            "angle_min": angle_min,
-            "angle_max": angle_min + (len(values) - 1) * angle_increment,
-            "angle_increment": angle_increment,
-            "time_increment": time_increment,
-            "scan_time": scan_time,
-            "range_min": range_min,
-            "range_max": range_max,
-            "ranges": values,
-            "intensities": [],
-        }
-        self._write(topic, LASER_SCAN, stamp_s, log_s, msg)
+        msg = messages.laser_scan(
+            stamp_s + self.stamp_epoch,
+            frame_id,
+            ranges,
+            angle_min=angle_min,
+            angle_increment=angle_increment,
+            range_min=range_min,
+            range_max=range_max,
+            scan_time=scan_time,
+            time_increment=time_increment,
+        )
+        self._write(topic, LASER_SCAN, log_s, msg)
 
     def colour(
         self, stamp_s: float, log_s: float, rgbc: tuple[float, float, float, float], leds_on: bool
     ) -> None:
-        red, green, blue, clear = (float(v) for v in rgbc)
-        msg = {
-            "header": self._header(stamp_s),
-            "red": red,
-            "green": green,
-            "blue": blue,
-            "clear": clear,
-            "leds_on": bool(leds_on),
-        }
-        self._write(COLOUR_TOPIC, COLOUR_SAMPLE, stamp_s, log_s, msg)
+        msg = messages.colour_sample(stamp_s + self.stamp_epoch, rgbc, leds_on)
+        self._write(COLOUR_TOPIC, COLOUR_SAMPLE, log_s, msg)
 
     def floor_class(self, stamp_s: float, log_s: float, class_id: int, label: str) -> None:
-        msg = {"header": self._header(stamp_s), "class_id": int(class_id), "label": str(label)}
-        self._write(CLASS_TOPIC, FLOOR_CLASS, stamp_s, log_s, msg)
+        msg = messages.floor_class(stamp_s + self.stamp_epoch, class_id, label)
+        self._write(CLASS_TOPIC, FLOOR_CLASS, log_s, msg)
 
     def odometry(
         self,
@@ -242,8 +216,8 @@ class StreamWriter:
         """One ``nav_msgs/Odometry`` on ``topic``: planar pose (x, y, yaw) of
         ``child_frame_id`` in ``frame_id``, twist (linear.x, angular.z), covariances
         3x3 over (x, y, yaw) and 2x2 over (linear.x, angular.z) (see
-        :func:`floorcal.log.odom_io.odometry_message`)."""
-        msg = odom_io.odometry_message(
+        :func:`floorcal.log.messages.odometry`)."""
+        msg = messages.odometry(
             stamp_s + self.stamp_epoch,
             frame_id,
             child_frame_id,
@@ -252,21 +226,21 @@ class StreamWriter:
             pose_cov,
             twist_cov,
         )
-        self._write(topic, ODOMETRY, stamp_s, log_s, msg)
+        self._write(topic, ODOMETRY, log_s, msg)
 
     def transforms(
         self,
         stamp_s: float,
         log_s: float,
-        transforms: Sequence[odom_io.Transform],
+        transforms: Sequence[Transform],
         static: bool = False,
     ) -> None:
         """One ``tf2_msgs/TFMessage`` of ``(parent, child, x, y, yaw)`` transforms on
         ``/tf``, or with ``static`` on ``/tf_static`` (a channel with transient-local
         QoS metadata, so a replay latches it: write the static transforms once)."""
         topic = TF_STATIC_TOPIC if static else TF_TOPIC
-        msg = odom_io.tf_message(stamp_s + self.stamp_epoch, transforms)
-        self._write(topic, TF_MESSAGE, stamp_s, log_s, msg, TF_STATIC_METADATA if static else None)
+        msg = messages.tf_message(stamp_s + self.stamp_epoch, transforms)
+        self._write(topic, TF_MESSAGE, log_s, msg, TF_STATIC_METADATA if static else None)
 
     # -- durability ---------------------------------------------------------------
     def maybe_flush(self) -> bool:

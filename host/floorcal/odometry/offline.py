@@ -18,7 +18,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from floorcal.calib.problem import session_wheel_increments
 from floorcal.classify.preprocess import DEFAULT_WINDOW
 from floorcal.log.session import FloorClasses, OdometryTrack, Session
 from floorcal.odometry.floor_aware import FloorAwareOdometry, OdometryError
@@ -127,7 +126,7 @@ def session_odometry(
     applied ``lag_s`` seconds before their stamps."""
     if odometry.started:
         raise OdometryError("session_odometry needs an odometry that has not been fed yet")
-    stamps, dphi = session_wheel_increments(session)
+    stamps, dphi = session.wheel_increments()
     codes, unknown = floor_codes(odometry, session.floor_class, stamps, lag_s)
     start = odometry.update(float(stamps[0]), 0.0, 0.0)
     assert start is not None
