@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import struct
+from dataclasses import dataclass
+from typing import ClassVar
 
 import pytest
 
@@ -11,6 +13,7 @@ from floorcal.device.protocol import (
     ALL_MESSAGES,
     HOST_MESSAGES,
     MAX_ENCODED,
+    MAX_PAYLOAD,
     Ack,
     Decision,
     Error,
@@ -243,6 +246,28 @@ def test_oversized_runs_are_discarded_up_to_the_next_delimiter() -> None:
         got += reader.feed(stream[i : i + 33])
     assert reader.counters.oversized == 1
     assert [f.message for f in got] == [STREAM[0]]
+
+
+@dataclass(frozen=True)
+class _Largest(Message):
+    """A message of the largest payload (no such message in the protocol yet)."""
+
+    TYPE: ClassVar[int] = 0x7F
+    NAME: ClassVar[str] = "LARGEST"
+    LAYOUT: ClassVar[tuple[tuple[str, str], ...]] = (("data", f"{MAX_PAYLOAD}s"),)
+    data: bytes = b""
+
+
+def test_a_frame_of_the_largest_payload_is_max_encoded_bytes_and_is_read() -> None:
+    largest = _Largest(bytes(range(1, MAX_PAYLOAD + 1)))
+    wire = encode_frame(largest, 1)
+    assert len(wire) == MAX_ENCODED  # 63 COBS bytes and the delimiter
+    reader = FrameReader({_Largest.TYPE: _Largest})
+    got = []
+    for i in range(len(wire)):  # split at every point: nothing is counted oversized
+        got += reader.feed(wire[:i]) + reader.feed(wire[i:])
+    assert [f.message for f in got] == [largest] * len(wire)
+    assert reader.counters.dropped == 0
 
 
 def test_unknown_types_wrong_versions_and_lengths() -> None:

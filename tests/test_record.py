@@ -16,12 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from floorcal.device.transport import DeviceDisconnected
-from floorcal.log.mcap_io import LogError, describe, read_session
-from floorcal.log.repair import repair_log
-from floorcal.log.schemas import SESSION_METADATA
-from floorcal.log.stream_writer import StreamWriter
-from floorcal.record.readings import (
+from floorcal.device.readings import (
     ColourReading,
     FloorReading,
     Reading,
@@ -29,6 +24,11 @@ from floorcal.record.readings import (
     Stamp,
     WheelReading,
 )
+from floorcal.device.transport import DeviceDisconnected
+from floorcal.log.mcap_io import LogError, describe, read_session
+from floorcal.log.repair import repair_log
+from floorcal.log.schemas import SESSION_METADATA
+from floorcal.log.stream_writer import StreamWriter
 from floorcal.record.recorder import Recorder, RecordError
 from floorcal.record.session_file import (
     DeviceSpec,
@@ -373,9 +373,9 @@ def test_recorder_stop_from_another_thread_closes_the_log(tmp_path: Path) -> Non
 def test_recorder_writes_live_odometry(tmp_path: Path) -> None:
     """/odom live from the wheels and the board's floor decisions: the same as the offline
     odometry of the recorded log with the decisions as stamped (no lag compensation)."""
-    from floorcal.calib.params import Calibration, LaserPose, WheelParams
     from floorcal.log.odom_io import read_odometry
     from floorcal.odometry import FloorAwareOdometry, session_odometry
+    from floorcal.robot.calibration import Calibration, LaserPose, WheelParams
 
     calibration = Calibration(
         {"a": WheelParams(0.095, 0.096, 2.8), "b": WheelParams(0.090, 0.097, 2.7)},

@@ -5,11 +5,16 @@
 #include "fc_features.h"
 #include "model_select.h"
 #include "preprocess.h"
+#include "protocol_table.h"
 #include "svm.h"
 
-/* gate_us = 125 us * ticks, so count / gate = count * 8000 / ticks Hz. */
+/* gate_us = 125 us * ticks (the protocol's gate step), so count / gate =
+ * count * 8000 / ticks Hz. */
+#define CLASSIFIER_TICK_US PROTO_GATE_STEP_US
 #define CLASSIFIER_HZ_PER_COUNT_TICK 8000u
-#define CLASSIFIER_TICK_US 125u
+#if CLASSIFIER_HZ_PER_COUNT_TICK * CLASSIFIER_TICK_US != 1000000
+#error "CLASSIFIER_HZ_PER_COUNT_TICK is not 1 s / the gate step"
+#endif
 
 #if FC_MODEL_N_FEATURES > FC_FEATURES_MAX
 #error "the model takes more features than any feature definition gives"

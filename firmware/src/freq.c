@@ -5,8 +5,18 @@
 #include <util/atomic.h>
 
 #include "clock.h"
+#include "protocol_table.h"
 #include "tcs230.h"
 #include "uart.h"
+
+/* The protocol's gate limits are this schedule's: a gate is whole ticks and
+ * opens FREQ_SETTLE_TICKS into its slot (alternate: its half slot), which it
+ * must not outlast. */
+#if (PROTO_GATE_STEP_US != FREQ_TICK_US) || \
+    (PROTO_GATE_MAX_US != (FREQ_SLOT_TICKS - FREQ_SETTLE_TICKS) * FREQ_TICK_US) || \
+    (PROTO_GATE_MAX_ALTERNATE_US != (FREQ_HALF_TICKS - FREQ_SETTLE_TICKS) * FREQ_TICK_US)
+#error "the gate limits of protocol_table.h do not fit the slot schedule of freq.h"
+#endif
 
 /* ---- schedule state, owned by the ISR while running ---------------------- */
 static volatile bool running;
@@ -47,12 +57,12 @@ void freq_start(uint16_t gate_us, uint8_t led_mode)
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
     {
         gate_ticks = (uint8_t)(gate_us / FREQ_TICK_US);
-        alternate = (led_mode == FREQ_LED_ALTERNATE);
+        alternate = (led_mode == PROTO_LED_ALTERNATE);
         slot = 0u;
         slot_tick = 0u;
         gate_open = false;
         done_ready = false;
-        tcs230_leds(led_mode != FREQ_LED_OFF);
+        tcs230_leds(led_mode != PROTO_LED_OFF);
         tcs230_output_enable(true);
         running = true;
     }

@@ -31,10 +31,6 @@
 #define FREQ_HALF_TICKS 10u  /* 1.25 ms: lit and dark halves in alternate mode */
 #define FREQ_CHANNELS 4u
 
-#define FREQ_LED_OFF 0u
-#define FREQ_LED_ON 1u
-#define FREQ_LED_ALTERNATE 2u
-
 typedef struct {
     uint16_t count[FREQ_CHANNELS]; /* edges per gate: red, green, blue, clear */
     uint32_t end_ticks;            /* clock tick at which the clear gate closed */
@@ -43,7 +39,8 @@ typedef struct {
 /* Timer2 running (board time ticks from here on), schedule stopped. */
 void freq_init(void);
 /* Start the schedule at a set's first slot with these settings (gate_us a
- * multiple of 125 that fits its slot or half slot, checked by the caller). */
+ * multiple of 125 that fits its slot or half slot, checked by the caller;
+ * led_mode a PROTO_LED_* mode of protocol_table.h). */
 void freq_start(uint16_t gate_us, uint8_t led_mode);
 void freq_stop(void);
 /* The newest completed set, if one came since the last call. */

@@ -24,6 +24,12 @@
  * (the ring holds 128; at 115200 baud 16 bytes take 1.4 ms). */
 #define MAIN_RX_BURST 16u
 
+/* HELLO's reset_cause is MCUSR as is: the protocol's bits must be its bits. */
+#if (PROTO_RESET_POWER_ON != (1u << PORF)) || (PROTO_RESET_EXTERNAL != (1u << EXTRF)) || \
+    (PROTO_RESET_BROWN_OUT != (1u << BORF)) || (PROTO_RESET_WATCHDOG != (1u << WDRF))
+#error "HELLO's reset_cause bits (protocol_table.h) are not MCUSR's"
+#endif
+
 /* MCUSR as found at reset (bit 0 power-on, 1 external, 2 brown-out, 3
  * watchdog). Saved and cleared before main(): after a watchdog reset the
  * watchdog stays enabled (at its shortest timeout) until WDRF is cleared. */
@@ -55,6 +61,12 @@ uint32_t hal_time_us(void)
 
 static uint16_t active_gate_us;
 static uint8_t active_led_mode;
+
+/* SETTINGS' scaling codes are the S0/S1 pin pairs tcs230_set_scaling() takes. */
+#if (PROTO_SCALING_2 != TCS230_SCALING_2) || (PROTO_SCALING_20 != TCS230_SCALING_20) || \
+    (PROTO_SCALING_100 != TCS230_SCALING_100)
+#error "the scaling codes of protocol_table.h are not the TCS230's S0/S1 pairs"
+#endif
 
 void hal_streaming(bool on, uint16_t gate_us, uint8_t scaling, uint8_t led_mode)
 {
@@ -90,10 +102,10 @@ static void process_set(const freq_set_t *set)
     for (ch = 0u; ch < FREQ_CHANNELS; ++ch) {
         hz[ch] = classifier_hz(set->count[ch], active_gate_us);
     }
-    if (active_led_mode != FREQ_LED_OFF) {
+    if (active_led_mode != PROTO_LED_OFF) {
         flags |= PROTO_RAW_LEDS_ON;
     }
-    if (active_led_mode == FREQ_LED_ALTERNATE) {
+    if (active_led_mode == PROTO_LED_ALTERNATE) {
         flags |= PROTO_RAW_AMBIENT_CORRECTED;
     }
     proto_send_raw(t_us, hz, flags);

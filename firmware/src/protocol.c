@@ -8,30 +8,17 @@
 #include "hal.h"
 #include "version.h"
 
-/* Offsets in a decoded frame. */
-#define OFF_VERSION 0u
-#define OFF_TYPE 1u
-#define OFF_SEQ 2u
-#define OFF_PAYLOAD 4u
-
-/* SETTINGS limits (docs/protocol.md). */
-#define GATE_STEP_US 125u
-#define GATE_MIN_US 250u
-#define GATE_MAX_US 2250u           /* LEDs on or off: a 2.5 ms slot less 250 us */
-#define GATE_MAX_ALTERNATE_US 1000u /* a 1.25 ms half slot less 250 us */
-#define SCALING_MIN 1u
-#define SCALING_MAX 3u
-#define DEFAULT_GATE_US 2250u
-#define DEFAULT_SCALING 3u /* 100 % */
-
-/* Payload sizes of the frames the board sends. */
-#define ACK_LEN 3u
-#define ERROR_LEN 4u
-#define STATS_LEN 14u
-#define PONG_LEN 8u
-#define RAW_LEN 21u
-#define FILTERED_LEN 20u
-#define DECISION_LEN 5u
+/* RAW and FILTERED start alike (put_set below): t_us, then red, green, blue,
+ * clear as consecutive f32; RAW's flags follow. */
+#define F32_BYTES 4u
+#if (PROTO_RAW_OFF_T_US != PROTO_FILTERED_OFF_T_US) || \
+    (PROTO_RAW_OFF_RED != PROTO_FILTERED_OFF_RED) || \
+    (PROTO_FILTERED_OFF_GREEN != PROTO_FILTERED_OFF_RED + F32_BYTES) || \
+    (PROTO_FILTERED_OFF_BLUE != PROTO_FILTERED_OFF_RED + 2u * F32_BYTES) || \
+    (PROTO_FILTERED_OFF_CLEAR != PROTO_FILTERED_OFF_RED + 3u * F32_BYTES) || \
+    (PROTO_RAW_OFF_FLAGS != PROTO_FILTERED_LEN)
+#error "RAW and FILTERED no longer share their first fields (protocol_table.h)"
+#endif
 
 /* ---- state ----------------------------------------------------------------- */
 static uint8_t rx_buf[PROTO_MAX_ENCODED];
@@ -90,12 +77,12 @@ static bool send_frame(uint8_t type, const uint8_t *payload, uint8_t len)
     if (len > PROTO_MAX_PAYLOAD) {
         return false;
     }
-    frame[OFF_VERSION] = PROTO_VERSION;
-    frame[OFF_TYPE] = type;
-    put_u16(&frame[OFF_SEQ], tx_seq);
+    frame[PROTO_OFF_VERSION] = PROTO_VERSION;
+    frame[PROTO_OFF_TYPE] = type;
+    put_u16(&frame[PROTO_OFF_SEQ], tx_seq);
     tx_seq = (uint16_t)(tx_seq + 1u);
     if (len > 0u) {
-        memcpy(&frame[OFF_PAYLOAD], payload, len);
+        memcpy(&frame[PROTO_OFF_PAYLOAD], payload, len);
     }
     crc = crc16(frame, (uint8_t)(PROTO_HEADER + len));
     put_u16(&frame[PROTO_HEADER + len], crc);
@@ -113,63 +100,63 @@ static bool send_frame(uint8_t type, const uint8_t *payload, uint8_t len)
 
 static void send_ack(uint8_t type, uint16_t seq)
 {
-    uint8_t p[ACK_LEN];
+    uint8_t p[PROTO_ACK_LEN];
 
-    p[0] = type;
-    put_u16(&p[1], seq);
-    (void)send_frame(PROTO_ACK, p, ACK_LEN);
+    p[PROTO_ACK_OFF_COMMAND_TYPE] = type;
+    put_u16(&p[PROTO_ACK_OFF_COMMAND_SEQ], seq);
+    (void)send_frame(PROTO_ACK, p, PROTO_ACK_LEN);
 }
 
 static void send_error(uint8_t code, uint8_t type, uint16_t seq)
 {
-    uint8_t p[ERROR_LEN];
+    uint8_t p[PROTO_ERROR_LEN];
 
-    p[0] = code;
-    p[1] = type;
-    put_u16(&p[2], seq);
-    (void)send_frame(PROTO_ERROR, p, ERROR_LEN);
+    p[PROTO_ERROR_OFF_CODE] = code;
+    p[PROTO_ERROR_OFF_COMMAND_TYPE] = type;
+    put_u16(&p[PROTO_ERROR_OFF_COMMAND_SEQ], seq);
+    (void)send_frame(PROTO_ERROR, p, PROTO_ERROR_LEN);
 }
 
 static void put_settings(uint8_t *p)
 {
-    put_u16(&p[0], settings.gate_us);
-    p[2] = settings.scaling;
-    p[3] = settings.led_mode;
-    p[4] = settings.streams;
-    p[5] = 0u; /* reserved */
+    put_u16(&p[PROTO_SETTINGS_OFF_GATE_US], settings.gate_us);
+    p[PROTO_SETTINGS_OFF_SCALING] = settings.scaling;
+    p[PROTO_SETTINGS_OFF_LED_MODE] = settings.led_mode;
+    p[PROTO_SETTINGS_OFF_STREAMS] = settings.streams;
+    p[PROTO_SETTINGS_OFF_RESERVED] = 0u;
 }
 
 static bool send_hello(void)
 {
     uint8_t p[PROTO_HELLO_LEN];
 
-    p[0] = FW_VERSION_MAJOR;
-    p[1] = FW_VERSION_MINOR;
-    p[2] = FW_VERSION_PATCH;
-    p[3] = PROTO_VERSION;
-    put_u32(&p[4], classifier_model_hash());
-    p[8] = classifier_n_classes();
-    p[9] = classifier_n_features();
-    p[10] = classifier_median_window();
-    put_u16(&p[11], classifier_downsample_step());
-    p[13] = reset_cause;
-    put_settings(&p[14]);
-    classifier_model_name(&p[20], PROTO_MODEL_NAME_LEN);
+    p[PROTO_HELLO_OFF_FIRMWARE] = FW_VERSION_MAJOR;
+    p[PROTO_HELLO_OFF_FIRMWARE + 1u] = FW_VERSION_MINOR;
+    p[PROTO_HELLO_OFF_FIRMWARE + 2u] = FW_VERSION_PATCH;
+    p[PROTO_HELLO_OFF_PROTOCOL] = PROTO_VERSION;
+    put_u32(&p[PROTO_HELLO_OFF_MODEL_HASH], classifier_model_hash());
+    p[PROTO_HELLO_OFF_N_CLASSES] = classifier_n_classes();
+    p[PROTO_HELLO_OFF_N_FEATURES] = classifier_n_features();
+    p[PROTO_HELLO_OFF_MEDIAN_WINDOW] = classifier_median_window();
+    put_u16(&p[PROTO_HELLO_OFF_DOWNSAMPLE_STEP], classifier_downsample_step());
+    p[PROTO_HELLO_OFF_RESET_CAUSE] = reset_cause;
+    put_settings(&p[PROTO_HELLO_OFF_SETTINGS]);
+    classifier_model_name(&p[PROTO_HELLO_OFF_MODEL_NAME], PROTO_MODEL_NAME_LEN);
     return send_frame(PROTO_HELLO, p, PROTO_HELLO_LEN);
 }
 
 static bool send_label(uint8_t index)
 {
-    uint8_t p[1u + PROTO_LABEL_NAME_MAX];
+    uint8_t p[PROTO_LABEL_OFF_NAME + PROTO_LABEL_NAME_MAX];
     uint8_t n;
 
-    p[0] = classifier_class_id(index);
-    n = classifier_label(index, &p[1], PROTO_LABEL_NAME_MAX);
+    p[PROTO_LABEL_OFF_CLASS_ID] = classifier_class_id(index);
+    n = classifier_label(index, &p[PROTO_LABEL_OFF_NAME], PROTO_LABEL_NAME_MAX);
     if (n == 0u) {
-        p[1] = (uint8_t)'?'; /* a name is 1 to 31 bytes */
+        p[PROTO_LABEL_OFF_NAME] = (uint8_t)'?'; /* a name is 1 to 31 bytes */
         n = 1u;
     }
-    return send_frame(PROTO_LABEL, p, (uint8_t)(1u + n));
+    return send_frame(PROTO_LABEL, p, (uint8_t)(PROTO_LABEL_OFF_NAME + n));
 }
 
 bool proto_pending(void)
@@ -202,61 +189,61 @@ static bool stream_on(uint8_t bit)
     return streaming && ((settings.streams & bit) != 0u);
 }
 
-/* RAW and FILTERED start alike: t_us u32, then red, green, blue, clear f32. */
+/* The fields RAW and FILTERED start with (checked at the top of this file). */
 static void put_set(uint8_t *p, uint32_t t_us, const float hz[4])
 {
     uint8_t ch;
 
-    put_u32(&p[0], t_us);
+    put_u32(&p[PROTO_FILTERED_OFF_T_US], t_us);
     for (ch = 0u; ch < 4u; ++ch) {
-        put_f32(&p[4u + 4u * ch], hz[ch]);
+        put_f32(&p[PROTO_FILTERED_OFF_RED + F32_BYTES * ch], hz[ch]);
     }
 }
 
 void proto_send_raw(uint32_t t_us, const float hz[4], uint8_t flags)
 {
-    uint8_t p[RAW_LEN];
+    uint8_t p[PROTO_RAW_LEN];
 
     if (!stream_on(PROTO_STREAM_RAW)) {
         return;
     }
     put_set(p, t_us, hz);
-    p[FILTERED_LEN] = flags; /* after the set */
-    (void)send_frame(PROTO_RAW, p, RAW_LEN);
+    p[PROTO_RAW_OFF_FLAGS] = flags;
+    (void)send_frame(PROTO_RAW, p, PROTO_RAW_LEN);
 }
 
 void proto_send_filtered(uint32_t t_us, const float hz[4])
 {
-    uint8_t p[FILTERED_LEN];
+    uint8_t p[PROTO_FILTERED_LEN];
 
     if (!stream_on(PROTO_STREAM_FILTERED)) {
         return;
     }
     put_set(p, t_us, hz);
-    (void)send_frame(PROTO_FILTERED, p, FILTERED_LEN);
+    (void)send_frame(PROTO_FILTERED, p, PROTO_FILTERED_LEN);
 }
 
 void proto_send_decision(uint32_t t_us, uint8_t class_id)
 {
-    uint8_t p[DECISION_LEN];
+    uint8_t p[PROTO_DECISION_LEN];
 
     if (!stream_on(PROTO_STREAM_DECISION)) {
         return;
     }
-    put_u32(&p[0], t_us);
-    p[4] = class_id;
-    (void)send_frame(PROTO_DECISION, p, DECISION_LEN);
+    put_u32(&p[PROTO_DECISION_OFF_T_US], t_us);
+    p[PROTO_DECISION_OFF_CLASS_ID] = class_id;
+    (void)send_frame(PROTO_DECISION, p, PROTO_DECISION_LEN);
 }
 
 /* ---- commands -------------------------------------------------------------- */
 static bool settings_valid(const proto_settings_t *s, uint8_t reserved)
 {
     const uint16_t gate_max =
-        (s->led_mode == PROTO_LED_ALTERNATE) ? GATE_MAX_ALTERNATE_US : GATE_MAX_US;
+        (s->led_mode == PROTO_LED_ALTERNATE) ? PROTO_GATE_MAX_ALTERNATE_US : PROTO_GATE_MAX_US;
 
-    return ((s->gate_us % GATE_STEP_US) == 0u) && (s->gate_us >= GATE_MIN_US) &&
-           (s->gate_us <= gate_max) && (s->scaling >= SCALING_MIN) &&
-           (s->scaling <= SCALING_MAX) && (s->led_mode <= PROTO_LED_ALTERNATE) &&
+    return ((s->gate_us % PROTO_GATE_STEP_US) == 0u) && (s->gate_us >= PROTO_GATE_MIN_US) &&
+           (s->gate_us <= gate_max) && (s->scaling >= PROTO_SCALING_MIN) &&
+           (s->scaling <= PROTO_SCALING_MAX) && (s->led_mode <= PROTO_LED_MODE_MAX) &&
            ((s->streams & (uint8_t)~PROTO_STREAM_ALL) == 0u) && (reserved == 0u);
 }
 
@@ -271,10 +258,13 @@ static int8_t command_length(uint8_t type)
 {
     switch (type) {
     case PROTO_INFO:
+        return (int8_t)PROTO_INFO_LEN;
     case PROTO_START:
+        return (int8_t)PROTO_START_LEN;
     case PROTO_STOP:
+        return (int8_t)PROTO_STOP_LEN;
     case PROTO_GET_STATS:
-        return 0;
+        return (int8_t)PROTO_GET_STATS_LEN;
     case PROTO_SETTINGS:
         return (int8_t)PROTO_SETTINGS_LEN;
     case PROTO_PING:
@@ -300,13 +290,13 @@ static void dispatch(uint8_t type, uint16_t seq, const uint8_t *p)
         break;
     case PROTO_SETTINGS: {
         proto_settings_t s;
-        s.gate_us = get_u16(&p[0]);
-        s.scaling = p[2];
-        s.led_mode = p[3];
-        s.streams = p[4];
+        s.gate_us = get_u16(&p[PROTO_SETTINGS_OFF_GATE_US]);
+        s.scaling = p[PROTO_SETTINGS_OFF_SCALING];
+        s.led_mode = p[PROTO_SETTINGS_OFF_LED_MODE];
+        s.streams = p[PROTO_SETTINGS_OFF_STREAMS];
         if (streaming) {
             send_error(PROTO_ERR_BUSY, type, seq);
-        } else if (!settings_valid(&s, p[5])) {
+        } else if (!settings_valid(&s, p[PROTO_SETTINGS_OFF_RESERVED])) {
             send_error(PROTO_ERR_BAD_VALUE, type, seq);
         } else {
             settings = s;
@@ -315,22 +305,23 @@ static void dispatch(uint8_t type, uint16_t seq, const uint8_t *p)
         break;
     }
     case PROTO_PING: {
-        uint8_t r[PONG_LEN];
-        memcpy(&r[0], p, PROTO_PING_LEN); /* the token, as received */
-        put_u32(&r[4], hal_time_us());
-        (void)send_frame(PROTO_PONG, r, PONG_LEN);
+        uint8_t r[PROTO_PONG_LEN];
+        /* the token, as received */
+        memcpy(&r[PROTO_PONG_OFF_TOKEN], &p[PROTO_PING_OFF_TOKEN], PROTO_PING_LEN);
+        put_u32(&r[PROTO_PONG_OFF_T_US], hal_time_us());
+        (void)send_frame(PROTO_PONG, r, PROTO_PONG_LEN);
         break;
     }
     case PROTO_GET_STATS: {
-        uint8_t r[STATS_LEN];
-        put_u16(&r[0], (uint16_t)counters.crc_errors);
-        put_u16(&r[2], (uint16_t)counters.malformed);
-        put_u16(&r[4], (uint16_t)counters.oversized);
-        put_u16(&r[6], (uint16_t)counters.unknown);
-        put_u16(&r[8], (uint16_t)counters.seq_gaps);
-        put_u16(&r[10], (uint16_t)counters.tx_dropped);
-        put_u16(&r[12], (uint16_t)counters.resets);
-        (void)send_frame(PROTO_STATS, r, STATS_LEN);
+        uint8_t r[PROTO_STATS_LEN];
+        put_u16(&r[PROTO_STATS_OFF_CRC_ERRORS], (uint16_t)counters.crc_errors);
+        put_u16(&r[PROTO_STATS_OFF_MALFORMED], (uint16_t)counters.malformed);
+        put_u16(&r[PROTO_STATS_OFF_OVERSIZED], (uint16_t)counters.oversized);
+        put_u16(&r[PROTO_STATS_OFF_UNKNOWN], (uint16_t)counters.unknown);
+        put_u16(&r[PROTO_STATS_OFF_SEQ_GAPS], (uint16_t)counters.seq_gaps);
+        put_u16(&r[PROTO_STATS_OFF_TX_DROPPED], (uint16_t)counters.tx_dropped);
+        put_u16(&r[PROTO_STATS_OFF_RESETS], (uint16_t)counters.resets);
+        (void)send_frame(PROTO_STATS, r, PROTO_STATS_LEN);
         break;
     }
     default:
@@ -356,19 +347,19 @@ static void handle_frame(void)
         ++counters.crc_errors;
         return;
     }
-    if (frame[OFF_VERSION] != PROTO_VERSION) {
+    if (frame[PROTO_OFF_VERSION] != PROTO_VERSION) {
         ++counters.malformed;
         return;
     }
     /* A frame that passed its CRC was sent: its seq tells how many were missed. */
-    seq = get_u16(&frame[OFF_SEQ]);
+    seq = get_u16(&frame[PROTO_OFF_SEQ]);
     if (rx_have_seq) {
         counters.seq_gaps += (uint16_t)(seq - (uint16_t)(rx_last_seq + 1u));
     }
     rx_have_seq = true;
     rx_last_seq = seq;
 
-    type = frame[OFF_TYPE];
+    type = frame[PROTO_OFF_TYPE];
     want = command_length(type);
     if (want < 0) {
         ++counters.unknown;
@@ -381,7 +372,7 @@ static void handle_frame(void)
         return;
     }
     ++counters.accepted;
-    dispatch(type, seq, &frame[OFF_PAYLOAD]);
+    dispatch(type, seq, &frame[PROTO_OFF_PAYLOAD]);
 }
 
 void proto_rx_byte(uint8_t byte, bool lost)
@@ -424,10 +415,10 @@ void proto_init(uint8_t cause)
     tx_seq = 0u;
     tx_overflow_pending = false;
     reset_cause = cause;
-    settings.gate_us = DEFAULT_GATE_US;
-    settings.scaling = DEFAULT_SCALING;
-    settings.led_mode = PROTO_LED_ON;
-    settings.streams = PROTO_STREAM_ALL;
+    settings.gate_us = PROTO_DEFAULT_GATE_US;
+    settings.scaling = PROTO_DEFAULT_SCALING;
+    settings.led_mode = PROTO_DEFAULT_LED_MODE;
+    settings.streams = PROTO_DEFAULT_STREAMS;
     streaming = false;
     hello_next = 1u; /* HELLO and the LABELs after reset */
 }

@@ -15,59 +15,10 @@
 #include <stdbool.h>
 #include <stdint.h>
 
-#define PROTO_VERSION 1u
-#define PROTO_HEADER 4u       /* version, type, seq (u16) */
-#define PROTO_CRC 2u
-#define PROTO_MAX_PAYLOAD 56u
-#define PROTO_MIN_FRAME (PROTO_HEADER + PROTO_CRC)                  /* 6 */
-#define PROTO_MAX_FRAME (PROTO_HEADER + PROTO_MAX_PAYLOAD + PROTO_CRC) /* 62 */
-#define PROTO_MAX_ENCODED 64u /* the most bytes accepted without a delimiter */
-
-/* Board to host. */
-#define PROTO_HELLO 0x01u
-#define PROTO_LABEL 0x02u
-#define PROTO_RAW 0x10u
-#define PROTO_FILTERED 0x11u
-#define PROTO_DECISION 0x12u
-#define PROTO_ACK 0x20u
-#define PROTO_ERROR 0x21u
-#define PROTO_STATS 0x22u
-#define PROTO_PONG 0x23u
-/* Host to board. */
-#define PROTO_INFO 0x30u
-#define PROTO_START 0x31u
-#define PROTO_STOP 0x32u
-#define PROTO_SETTINGS 0x33u
-#define PROTO_PING 0x34u
-#define PROTO_GET_STATS 0x35u
-
-/* ERROR codes. */
-#define PROTO_ERR_BAD_LENGTH 1u
-#define PROTO_ERR_BAD_VALUE 2u
-#define PROTO_ERR_BUSY 3u
-#define PROTO_ERR_TX_OVERFLOW 4u
-
-/* Payload sizes. */
-#define PROTO_HELLO_LEN 30u
-#define PROTO_SETTINGS_LEN 6u
-#define PROTO_PING_LEN 4u
-#define PROTO_LABEL_NAME_MAX 31u
-#define PROTO_MODEL_NAME_LEN 10u
-
-/* Streams (SETTINGS streams bits). */
-#define PROTO_STREAM_RAW 0x01u
-#define PROTO_STREAM_FILTERED 0x02u
-#define PROTO_STREAM_DECISION 0x04u
-#define PROTO_STREAM_ALL 0x07u
-
-/* RAW flags. */
-#define PROTO_RAW_LEDS_ON 0x01u
-#define PROTO_RAW_AMBIENT_CORRECTED 0x02u
-
-/* LED modes. */
-#define PROTO_LED_OFF 0u
-#define PROTO_LED_ON 1u
-#define PROTO_LED_ALTERNATE 2u
+/* Every number of docs/protocol.md: type ids, payload lengths and field
+ * offsets, error codes, stream bits, RAW flags, LED modes, scaling codes, gate
+ * limits, defaults. Generated from host/floorcal/device/protocol.py. */
+#include "protocol_table.h"
 
 typedef struct {
     uint16_t gate_us;

@@ -14,7 +14,8 @@ typedef enum {
     TCS230_CLEAR = 3
 } tcs230_filter_t;
 
-/* Output scaling, the protocol's SETTINGS values. */
+/* Output scaling: the S0 (high bit) and S1 (low bit) levels. The protocol's
+ * SETTINGS scaling codes are the same (main.c checks it). */
 #define TCS230_SCALING_OFF 0u /* power-down */
 #define TCS230_SCALING_2 1u   /* 2 % */
 #define TCS230_SCALING_20 2u  /* 20 % */

@@ -9,6 +9,15 @@ from typing import TYPE_CHECKING
 
 from floorcal.cli.args import positive_float, positive_int
 from floorcal.cli.console import is_terminal, make_console
+from floorcal.device.protocol import (
+    GATE_MAX_ALTERNATE_US,
+    GATE_MAX_US,
+    GATE_MIN_US,
+    GATE_STEP_US,
+    LED_MODES,
+    SCALING_CODES,
+    settings_from_options,
+)
 
 if TYPE_CHECKING:
     from collections.abc import Callable
@@ -19,8 +28,6 @@ if TYPE_CHECKING:
     from floorcal.device.client import BoardInfo, SensorBoard, StreamEvent
     from floorcal.device.protocol import Decision, Filtered, Raw, Settings, Stats
 
-SCALING_CODES = {2: 1, 20: 2, 100: 3}
-"""--scaling per cent to the SETTINGS code."""
 HOST_COUNTERS = ("crc_errors", "malformed", "oversized", "unknown", "seq_gaps")
 BOARD_COUNTERS = (*HOST_COUNTERS, "tx_dropped", "resets")
 STREAMS = ("RAW", "FILTERED", "DECISION")
@@ -47,7 +54,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--leds",
-        choices=("on", "off", "alternate"),
+        choices=tuple(LED_MODES),
         default="on",
         help="LED mode: on, off, or alternate (lit minus dark: ambient light removed)",
     )
@@ -55,8 +62,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--gate-us",
         type=positive_int,
         metavar="N",
-        help="counting window per filter, us: a multiple of 125 from 250 to 2250 "
-        "(1000 with --leds alternate); default the largest",
+        help=f"counting window per filter, us: a multiple of {GATE_STEP_US} from {GATE_MIN_US} "
+        f"to {GATE_MAX_US} ({GATE_MAX_ALTERNATE_US} with --leds alternate); default the largest",
     )
     p.add_argument(
         "--scaling",
@@ -191,13 +198,7 @@ class SensorView:
 
 
 def settings_of(args: argparse.Namespace) -> Settings:
-    from floorcal.device.protocol import LED_ALTERNATE, LED_MODES, Settings
-
-    led = LED_MODES[args.leds]
-    gate = args.gate_us
-    if gate is None:
-        gate = 1000 if led == LED_ALTERNATE else 2250
-    return Settings(gate_us=gate, scaling=SCALING_CODES[args.scaling], led_mode=led)
+    return settings_from_options(args.leds, args.scaling, args.gate_us)
 
 
 def run(args: argparse.Namespace) -> int:

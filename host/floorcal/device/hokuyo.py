@@ -37,8 +37,8 @@ from typing import Final
 import numpy as np
 
 from floorcal.device.clock import Clock, ClockMapper, RealClock
+from floorcal.device.readings import Reading, ScanReading, Stamp
 from floorcal.device.transport import DeviceError, Transport
-from floorcal.record.readings import Reading, ScanReading, Stamp
 
 LF: Final[int] = 0x0A
 CR: Final[int] = 0x0D
@@ -267,7 +267,7 @@ def status_error(name: str, command: str, code: str) -> ScipError:
 
 
 class HokuyoUrg:
-    """A URG-04LX streaming MD scans; implements :class:`floorcal.record.readings.Device`.
+    """A URG-04LX streaming MD scans; implements :class:`floorcal.device.readings.Device`.
 
     ``first_step`` / ``last_step`` default to the sensor's AMIN / AMAX;
     ``cluster`` groups that many steps into one range (the sensor reports the

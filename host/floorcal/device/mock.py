@@ -4,9 +4,12 @@
 returns a :class:`MockBoard`, a :class:`~floorcal.device.transport.Transport`
 whose other end is a simulated UNO just reset (bootloader, then HELLO and the
 LABELs). The board answers every command as the specification says (ACK,
-ERROR BAD_LENGTH / BAD_VALUE / BUSY, PONG, STATS, HELLO on INFO), keeps its
-receive counters with its own :class:`~floorcal.device.protocol.FrameReader`,
-and streams RAW / FILTERED / DECISION at 100 sets/s while started.
+ERROR BAD_VALUE / BUSY, PONG, STATS, HELLO on INFO), keeps its receive counters
+with its own :class:`~floorcal.device.protocol.FrameReader`, streams RAW /
+FILTERED / DECISION at 100 sets/s while started, drops stream frames for a
+full transmit buffer and then reports TX_OVERFLOW, as the firmware does. Every
+number of the protocol it uses (codes, bits, scaling, defaults, limits) is
+:mod:`floorcal.device.protocol`'s table.
 
 Time is a :class:`Clock`: :class:`RealClock` for a board behind a pty
 (:class:`PtyBoard`), :class:`SimClock` for tests, where waiting in ``read``
@@ -30,7 +33,7 @@ from collections import Counter, deque
 from dataclasses import dataclass, replace
 from typing import Final
 
-from floorcal.device.clock import Clock, RealClock, SimClock
+from floorcal.device.clock import U32, Clock, RealClock, SimClock
 from floorcal.device.protocol import (
     ERR_BAD_LENGTH,
     ERR_BAD_VALUE,
@@ -42,6 +45,9 @@ from floorcal.device.protocol import (
     LED_ALTERNATE,
     LED_OFF,
     PROTOCOL_VERSION,
+    RESET_CAUSES,
+    SCALING_PERCENT,
+    SEQ_MOD,
     STREAM_DECISION,
     STREAM_FILTERED,
     STREAM_RAW,
@@ -82,7 +88,6 @@ FLOOR6_HASH32: Final[int] = 0x8FE737F0
 SET_PERIOD_S: Final[float] = 0.010
 TX_BUFFER_BYTES: Final[int] = 128
 """The simulated board's transmit buffer: frames that do not fit are dropped (tx_dropped)."""
-U32: Final[int] = 1 << 32
 
 
 @dataclass(frozen=True)
@@ -303,7 +308,7 @@ class MockBoard:
         if self.faults.silent:
             return
         seq = self.seq
-        self.seq = (self.seq + 1) % 65536
+        self.seq = (self.seq + 1) % SEQ_MOD
         raw = frame_bytes(message, seq, self.spec.frame_version)
         wire = cobs_encode(raw) + b"\x00"
         backlog_s = self.wire.free_at - t
@@ -343,7 +348,7 @@ class MockBoard:
                 s.n_features,
                 s.median_window,
                 s.downsample_step,
-                0b0010,  # external reset (DTR)
+                RESET_CAUSES["external"],  # opening the port pulls DTR
                 self.settings,
                 s.model_name,
             ),
@@ -377,18 +382,16 @@ class MockBoard:
             self._send(Pong(message.token, self.board_us(t)), t)
         elif isinstance(message, GetStats):
             c = self.rx.counters
-            self._send(
-                Stats(
-                    c.crc_errors,
-                    c.malformed,
-                    c.oversized,
-                    c.unknown,
-                    c.seq_gaps,
-                    self.tx_dropped % 65536,
-                    0,
-                ),
-                t,
+            stats = Stats.wrapped(
+                crc_errors=c.crc_errors,
+                malformed=c.malformed,
+                oversized=c.oversized,
+                unknown=c.unknown,
+                seq_gaps=c.seq_gaps,
+                tx_dropped=self.tx_dropped,
+                resets=0,  # its reader has no partial frame to reset
             )
+            self._send(stats, t)
         else:  # pragma: no cover - HOST_MESSAGES lists only the above
             self._send(Error(ERR_BAD_LENGTH, kind, seq), t)
 
@@ -398,7 +401,7 @@ class MockBoard:
     def _set(self, t: float) -> None:
         s = self.settings
         floor = self.floor_at(t)
-        scale = {1: 0.02, 2: 0.2, 3: 1.0}.get(s.scaling, 1.0)
+        scale = SCALING_PERCENT.get(s.scaling, 100) / 100
         lit = 0.0 if s.led_mode == LED_OFF else 1.0
         base = (
             (4000.0 + 1500.0 * floor) * lit + 300.0,

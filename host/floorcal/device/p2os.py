@@ -45,8 +45,8 @@ from dataclasses import dataclass
 from typing import Final
 
 from floorcal.device.clock import Clock, RealClock
+from floorcal.device.readings import Reading, Stamp, WheelReading
 from floorcal.device.transport import DeviceError, Transport
-from floorcal.record.readings import Reading, Stamp, WheelReading
 
 HEADER: Final[bytes] = b"\xfa\xfb"
 SYNC0: Final[int] = 0
@@ -264,7 +264,7 @@ def sync2_names(payload: bytes) -> tuple[str, str, str]:
 
 
 class PioneerP2os:
-    """A Pioneer 2-DX's wheels; implements :class:`floorcal.record.readings.Device`.
+    """A Pioneer 2-DX's wheels; implements :class:`floorcal.device.readings.Device`.
 
     ``ticks_per_rev`` and ``sign`` are per wheel (left, right); see
     docs/devices.md for the defaults. ``timeout_s``: no valid packet for this

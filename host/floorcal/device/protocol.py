@@ -1,4 +1,12 @@
-"""The sensor board's serial protocol (docs/protocol.md): framing, CRC, messages, parser.
+"""The sensor board's serial protocol (docs/protocol.md): the table, framing, CRC, messages, parser.
+
+This module is the protocol's one table: every number docs/protocol.md gives
+(version, frame sizes, type ids, payload layouts, error codes, stream bits,
+RAW flags, LED modes, scaling codes, gate limits, defaults, STATS field order)
+is defined here once. The firmware's ``firmware/src/protocol_table.h`` is
+generated from it (:mod:`floorcal.device.protocol_header`), the simulated board
+(:mod:`floorcal.device.mock`) uses it, and the tests check docs/protocol.md's
+tables and the firmware's behaviour against it.
 
 A frame on the wire is ``COBS(version, type, seq u16, payload, crc u16) + 0x00``;
 the CRC is CRC-16/CCITT-FALSE over everything before it, every field is
@@ -8,10 +16,13 @@ valid frames among them, counting (never raising on) what it drops, with the
 counters of the specification (:class:`Counters`).
 
 Every message of the specification is a frozen dataclass with its type code
-(``TYPE``), ``payload()`` and ``from_payload()``: board to host :class:`Hello`,
+(``TYPE``), its payload layout (``LAYOUT``: field names and struct codes, in
+wire order), ``payload()`` and ``from_payload()``: board to host :class:`Hello`,
 :class:`Label`, :class:`Raw`, :class:`Filtered`, :class:`Decision`, :class:`Ack`,
 :class:`Error`, :class:`Stats`, :class:`Pong`; host to board :class:`Info`,
 :class:`Start`, :class:`Stop`, :class:`Settings`, :class:`Ping`, :class:`GetStats`.
+:func:`settings_from_options` makes a SETTINGS of the user-facing values (LED
+mode name, scaling in per cent, gate in us).
 
 Two points the specification leaves open are settled here: an empty frame (two
 0x00 in a row; a sender may send a lone 0x00 to flush a receiver's partial
@@ -25,21 +36,124 @@ counted before it.
 from __future__ import annotations
 
 import struct
-from collections.abc import Iterable
-from dataclasses import asdict, dataclass, field, fields
-from typing import ClassVar, Final
+from dataclasses import asdict, dataclass, field
+from typing import ClassVar, Final, Self
+
+# ---- the table: framing --------------------------------------------------------
 
 PROTOCOL_VERSION: Final[int] = 1
-HEADER_BYTES: Final[int] = 4
-CRC_BYTES: Final[int] = 2
+Layout = tuple[tuple[str, str], ...]
+"""A fixed layout: (field name, struct code) pairs in wire order, little-endian, no padding."""
+HEADER_LAYOUT: Final[Layout] = (("version", "B"), ("type", "B"), ("seq", "H"))
+"""The decoded frame's header; the payload follows it, the CRC comes last."""
+
+
+def layout_format(layout: Layout) -> str:
+    """The struct format of ``layout`` (little-endian, no padding)."""
+    return "<" + "".join(code for _, code in layout)
+
+
+def layout_offsets(layout: Layout) -> dict[str, int]:
+    """The byte offset of each field of ``layout``."""
+    return {name: struct.calcsize(layout_format(layout[:i])) for i, (name, _) in enumerate(layout)}
+
+
+HEADER_FORMAT: Final[str] = layout_format(HEADER_LAYOUT)
+HEADER_BYTES: Final[int] = struct.calcsize(HEADER_FORMAT)
+CRC_FORMAT: Final[str] = "<H"
+"""CRC-16/CCITT-FALSE, little-endian, after the payload."""
+CRC_BYTES: Final[int] = struct.calcsize(CRC_FORMAT)
 MIN_FRAME: Final[int] = HEADER_BYTES + CRC_BYTES
 MAX_PAYLOAD: Final[int] = 56
 MAX_FRAME: Final[int] = HEADER_BYTES + MAX_PAYLOAD + CRC_BYTES
 """A decoded frame: 6 to 62 bytes."""
 MAX_ENCODED: Final[int] = 64
-"""An encoded frame with its delimiter: at most 64 bytes; more without a 0x00 is oversized."""
+"""An encoded frame with its delimiter: at most 64 bytes (COBS adds one byte to a frame
+this short); more than 64 bytes without a 0x00 are oversized."""
 DELIMITER: Final[int] = 0x00
 SEQ_MOD: Final[int] = 1 << 16
+"""``seq`` is a u16: +1 per frame sent, wraps 65535 -> 0 (STATS counters wrap alike)."""
+
+# ---- the table: payload values ---------------------------------------------------
+
+ERR_BAD_LENGTH: Final[int] = 1
+ERR_BAD_VALUE: Final[int] = 2
+ERR_BUSY: Final[int] = 3
+ERR_TX_OVERFLOW: Final[int] = 4
+ERROR_CODES: Final[dict[str, int]] = {
+    "BAD_LENGTH": ERR_BAD_LENGTH,
+    "BAD_VALUE": ERR_BAD_VALUE,
+    "BUSY": ERR_BUSY,
+    "TX_OVERFLOW": ERR_TX_OVERFLOW,
+}
+"""ERROR ``code`` of each error name."""
+ERROR_MEANINGS: Final[dict[int, str]] = {
+    ERR_BAD_LENGTH: "the payload length is wrong for the command",
+    ERR_BAD_VALUE: "a setting is out of range",
+    ERR_BUSY: "the command needs streaming off",
+    ERR_TX_OVERFLOW: "frames dropped for a full transmit buffer",
+}
+ERROR_NAMES: Final[dict[int, str]] = {
+    code: f"{name} ({ERROR_MEANINGS[code]})" for name, code in ERROR_CODES.items()
+}
+"""How an error code reads in a message: its name and meaning."""
+
+LED_OFF: Final[int] = 0
+LED_ON: Final[int] = 1
+LED_ALTERNATE: Final[int] = 2
+LED_MODES: Final[dict[str, int]] = {"on": LED_ON, "off": LED_OFF, "alternate": LED_ALTERNATE}
+"""SETTINGS ``led_mode`` of each LED mode name (the default first, as options list them)."""
+
+SCALING_PERCENT: Final[dict[int, int]] = {1: 2, 2: 20, 3: 100}
+"""The output scaling in per cent of each SETTINGS ``scaling`` code (0, power-down, is refused)."""
+SCALING_CODES: Final[dict[int, int]] = {percent: code for code, percent in SCALING_PERCENT.items()}
+"""The SETTINGS ``scaling`` code of each output scaling in per cent."""
+
+STREAM_RAW: Final[int] = 1
+STREAM_FILTERED: Final[int] = 2
+STREAM_DECISION: Final[int] = 4
+STREAMS: Final[dict[str, int]] = {
+    "raw": STREAM_RAW,
+    "filtered": STREAM_FILTERED,
+    "decision": STREAM_DECISION,
+}
+"""SETTINGS ``streams`` bit of each stream."""
+STREAM_ALL: Final[int] = STREAM_RAW | STREAM_FILTERED | STREAM_DECISION
+
+FLAG_LEDS_ON: Final[int] = 1
+FLAG_AMBIENT_CORRECTED: Final[int] = 2
+RAW_FLAGS: Final[dict[str, int]] = {
+    "leds_on": FLAG_LEDS_ON,
+    "ambient_corrected": FLAG_AMBIENT_CORRECTED,
+}
+"""RAW ``flags`` bit of each flag."""
+
+RESET_CAUSES: Final[dict[str, int]] = {
+    "power_on": 1 << 0,
+    "external": 1 << 1,
+    "brown_out": 1 << 2,
+    "watchdog": 1 << 3,
+}
+"""HELLO ``reset_cause`` bits (the ATmega328P's MCUSR at start)."""
+
+GATE_STEP_US: Final[int] = 125
+"""``gate_us`` is whole ticks of the board's 125 us timer."""
+GATE_MIN_US: Final[int] = 250
+GATE_MAX_US: Final[int] = 2250
+"""LEDs on or off: a 2.5 ms slot less the 250 us the output settles."""
+GATE_MAX_ALTERNATE_US: Final[int] = 1000
+"""LEDs alternate: a 1.25 ms half slot less the 250 us the output settles."""
+
+DEFAULT_GATE_US: Final[int] = GATE_MAX_US
+DEFAULT_SCALING: Final[int] = SCALING_CODES[100]
+DEFAULT_LED_MODE: Final[int] = LED_ON
+DEFAULT_STREAMS: Final[int] = STREAM_ALL
+"""After reset: the largest gate, 100 %, LEDs on, every stream (streaming off)."""
+
+LABEL_NAME_MAX: Final[int] = 31
+"""A LABEL's name: 1 to 31 ASCII bytes."""
+MODEL_NAME_BYTES: Final[int] = 10
+"""HELLO's model name: ASCII, padded with zeros."""
 
 
 class ProtocolError(ValueError):
@@ -134,15 +248,28 @@ def crc16_ccitt_false(data: bytes, crc: int = 0xFFFF) -> int:
 
 
 class Message:
-    """A message of the protocol: ``TYPE`` and its payload layout."""
+    """A message of the protocol: ``TYPE``, ``NAME`` and its payload layout.
+
+    ``LAYOUT`` is the fixed payload, field by field in wire order; the generic
+    ``payload``/``from_payload`` pack and unpack the dataclass fields of those
+    names. ``TAIL`` names a variable-length last field after it (LABEL's name),
+    whose most bytes are ``TAIL_MAX``.
+    """
 
     TYPE: ClassVar[int]
     NAME: ClassVar[str]
-    FORMAT: ClassVar[str] = ""
-    """struct format (little-endian) of a fixed payload; empty for none."""
+    LAYOUT: ClassVar[Layout] = ()
+    TAIL: ClassVar[str] = ""
+    TAIL_MAX: ClassVar[int] = 0
+    FORMAT: ClassVar[str]
+    """struct format of the fixed payload (from ``LAYOUT``)."""
+
+    def __init_subclass__(cls, **kwargs: object) -> None:
+        super().__init_subclass__(**kwargs)
+        cls.FORMAT = layout_format(cls.LAYOUT)
 
     def values(self) -> tuple[object, ...]:
-        return tuple(getattr(self, f.name) for f in fields(self))  # type: ignore[arg-type]
+        return tuple(getattr(self, name) for name, _ in self.LAYOUT)
 
     def payload(self) -> bytes:
         try:
@@ -151,13 +278,12 @@ class Message:
             raise ProtocolError(f"{self.NAME}: a value does not fit its field: {err}") from None
 
     @classmethod
-    def from_payload(cls, payload: bytes) -> Message:
-        if len(payload) != struct.calcsize(cls.FORMAT):
-            raise ProtocolError(
-                f"{cls.NAME} payload of {len(payload)} bytes, expected "
-                f"{struct.calcsize(cls.FORMAT)}"
-            )
-        return cls(*struct.unpack(cls.FORMAT, payload))
+    def from_payload(cls, payload: bytes) -> Self:
+        size = struct.calcsize(cls.FORMAT)
+        if len(payload) != size:
+            raise ProtocolError(f"{cls.NAME} payload of {len(payload)} bytes, expected {size}")
+        names = [name for name, _ in cls.LAYOUT]
+        return cls(**dict(zip(names, struct.unpack(cls.FORMAT, payload), strict=True)))
 
 
 @dataclass(frozen=True)
@@ -166,41 +292,68 @@ class Settings(Message):
 
     TYPE: ClassVar[int] = 0x33
     NAME: ClassVar[str] = "SETTINGS"
-    FORMAT: ClassVar[str] = "<HBBBB"
-    gate_us: int = 2250
-    scaling: int = 3
-    led_mode: int = 1
-    streams: int = 0b111
+    LAYOUT: ClassVar[Layout] = (
+        ("gate_us", "H"),
+        ("scaling", "B"),
+        ("led_mode", "B"),
+        ("streams", "B"),
+        ("reserved", "B"),
+    )
+    gate_us: int = DEFAULT_GATE_US
+    scaling: int = DEFAULT_SCALING
+    led_mode: int = DEFAULT_LED_MODE
+    streams: int = DEFAULT_STREAMS
     reserved: int = 0
 
 
-LED_OFF: Final[int] = 0
-LED_ON: Final[int] = 1
-LED_ALTERNATE: Final[int] = 2
-LED_MODES: Final[dict[str, int]] = {"off": LED_OFF, "on": LED_ON, "alternate": LED_ALTERNATE}
-SCALING_PERCENT: Final[dict[int, int]] = {1: 2, 2: 20, 3: 100}
-"""The SETTINGS ``scaling`` code of each output scaling in per cent."""
-STREAM_RAW: Final[int] = 1
-STREAM_FILTERED: Final[int] = 2
-STREAM_DECISION: Final[int] = 4
-FLAG_LEDS_ON: Final[int] = 1
-FLAG_AMBIENT_CORRECTED: Final[int] = 2
+def gate_max_us(led_mode: int) -> int:
+    """The largest ``gate_us`` of an LED mode: a half slot's in alternate, else a slot's."""
+    return GATE_MAX_ALTERNATE_US if led_mode == LED_ALTERNATE else GATE_MAX_US
 
 
 def settings_problem(s: Settings) -> str | None:
     """Why ``s`` is out of range by the specification, or None if the board must take it."""
-    top = 1000 if s.led_mode == LED_ALTERNATE else 2250
-    if s.led_mode not in (LED_OFF, LED_ON, LED_ALTERNATE):
-        return f"led_mode {s.led_mode} is not 0 (off), 1 (on) or 2 (alternate)"
-    if not (250 <= s.gate_us <= top and s.gate_us % 125 == 0):
-        return f"gate_us {s.gate_us} is not a multiple of 125 from 250 to {top}"
+    top = gate_max_us(s.led_mode)
+    if s.led_mode not in LED_MODES.values():
+        by_code = sorted(LED_MODES.items(), key=lambda item: item[1])
+        modes = ", ".join(f"{code} ({name})" for name, code in by_code)
+        return f"led_mode {s.led_mode} is not {_or(modes)}"
+    if not (GATE_MIN_US <= s.gate_us <= top and s.gate_us % GATE_STEP_US == 0):
+        return (
+            f"gate_us {s.gate_us} is not a multiple of {GATE_STEP_US} from {GATE_MIN_US} to {top}"
+        )
     if s.scaling not in SCALING_PERCENT:
-        return f"scaling {s.scaling} is not 1 (2 %), 2 (20 %) or 3 (100 %)"
-    if s.streams & ~0b111:
-        return f"streams {s.streams:#x} sets bits other than 0 to 2"
+        codes = ", ".join(f"{code} ({pct} %)" for code, pct in SCALING_PERCENT.items())
+        return f"scaling {s.scaling} is not {_or(codes)}"
+    if s.streams & ~STREAM_ALL:
+        return f"streams {s.streams:#x} sets bits other than 0 to {STREAM_ALL.bit_length() - 1}"
     if s.reserved != 0:
         return "the reserved byte is not 0"
     return None
+
+
+def _or(listing: str) -> str:
+    """``"a, b, c"`` as ``"a, b or c"``."""
+    head, _, last = listing.rpartition(", ")
+    return f"{head} or {last}" if head else last
+
+
+def settings_from_options(
+    leds: str = "on", scaling_percent: int = 100, gate_us: int | None = None
+) -> Settings:
+    """The SETTINGS of the user-facing values: an LED mode name (on, off, alternate), the
+    output scaling in per cent (2, 20, 100) and the gate in us (None: the largest the LED
+    mode allows); the streams as after reset. The values are not range-checked beyond
+    the names (:func:`settings_problem` does that)."""
+    if leds not in LED_MODES:
+        raise ProtocolError(f"LED mode {leds!r} is not {_or(', '.join(LED_MODES))}")
+    if scaling_percent not in SCALING_CODES:
+        raise ProtocolError(
+            f"scaling {scaling_percent} % is not {_or(', '.join(map(str, SCALING_CODES)))}"
+        )
+    led = LED_MODES[leds]
+    gate = gate_max_us(led) if gate_us is None else gate_us
+    return Settings(gate_us=gate, scaling=SCALING_CODES[scaling_percent], led_mode=led)
 
 
 @dataclass(frozen=True)
@@ -209,7 +362,18 @@ class Hello(Message):
 
     TYPE: ClassVar[int] = 0x01
     NAME: ClassVar[str] = "HELLO"
-    FORMAT: ClassVar[str] = "<BBBBIBBBHB6s10s"
+    LAYOUT: ClassVar[Layout] = (
+        ("firmware", "3B"),  # major, minor, patch
+        ("protocol", "B"),
+        ("model_hash", "I"),
+        ("n_classes", "B"),
+        ("n_features", "B"),
+        ("median_window", "B"),
+        ("downsample_step", "H"),
+        ("reset_cause", "B"),
+        ("settings", f"{struct.calcsize(Settings.FORMAT)}s"),
+        ("model_name", f"{MODEL_NAME_BYTES}s"),
+    )
     firmware: tuple[int, int, int] = (0, 0, 0)
     protocol: int = PROTOCOL_VERSION
     model_hash: int = 0
@@ -227,8 +391,10 @@ class Hello(Message):
 
     def payload(self) -> bytes:
         name = self.model_name.encode("ascii", errors="replace")
-        if len(name) > 10:
-            raise ProtocolError(f"HELLO: model name {self.model_name!r} is over 10 bytes")
+        if len(name) > MODEL_NAME_BYTES:
+            raise ProtocolError(
+                f"HELLO: model name {self.model_name!r} is over {MODEL_NAME_BYTES} bytes"
+            )
         try:
             return struct.pack(
                 self.FORMAT,
@@ -248,11 +414,12 @@ class Hello(Message):
 
     @classmethod
     def from_payload(cls, payload: bytes) -> Hello:
-        if len(payload) != struct.calcsize(cls.FORMAT):
-            raise ProtocolError(f"HELLO payload of {len(payload)} bytes, expected 30")
+        size = struct.calcsize(cls.FORMAT)
+        if len(payload) != size:
+            raise ProtocolError(f"HELLO payload of {len(payload)} bytes, expected {size}")
         v = struct.unpack(cls.FORMAT, payload)
         name = v[11].rstrip(b"\x00").decode("ascii", errors="replace")
-        settings = Settings(*struct.unpack(Settings.FORMAT, v[10]))
+        settings = Settings.from_payload(v[10])
         return cls((v[0], v[1], v[2]), v[3], v[4], v[5], v[6], v[7], v[8], v[9], settings, name)
 
 
@@ -262,6 +429,9 @@ class Label(Message):
 
     TYPE: ClassVar[int] = 0x02
     NAME: ClassVar[str] = "LABEL"
+    LAYOUT: ClassVar[Layout] = (("class_id", "B"),)
+    TAIL: ClassVar[str] = "name"
+    TAIL_MAX: ClassVar[int] = LABEL_NAME_MAX
     class_id: int = 0
     name: str = ""
 
@@ -270,23 +440,37 @@ class Label(Message):
             name = self.name.encode("ascii")
         except UnicodeEncodeError:
             raise ProtocolError(f"LABEL: name {self.name!r} is not ASCII") from None
-        if not 1 <= len(name) <= 31 or not 0 <= self.class_id <= 255 or b"\x00" in name:
+        if not 1 <= len(name) <= LABEL_NAME_MAX or not 0 <= self.class_id <= 255 or 0 in name:
             raise ProtocolError(f"LABEL: class {self.class_id} name {self.name!r} unusable")
         return bytes([self.class_id]) + name
 
     @classmethod
     def from_payload(cls, payload: bytes) -> Label:
-        if not 2 <= len(payload) <= 32:
-            raise ProtocolError(f"LABEL payload of {len(payload)} bytes, expected 2 to 32")
-        name = payload[1:]
+        fixed = struct.calcsize(cls.FORMAT)
+        if not fixed + 1 <= len(payload) <= fixed + LABEL_NAME_MAX:
+            raise ProtocolError(
+                f"LABEL payload of {len(payload)} bytes, expected {fixed + 1} to "
+                f"{fixed + LABEL_NAME_MAX}"
+            )
+        name = payload[fixed:]
         if any(b == 0 or b > 0x7F for b in name):
             raise ProtocolError("LABEL name is not ASCII")
         return cls(payload[0], name.decode("ascii"))
 
 
+RGBC_LAYOUT: Final[Layout] = (
+    ("t_us", "I"),
+    ("red", "f"),
+    ("green", "f"),
+    ("blue", "f"),
+    ("clear", "f"),
+)
+"""The board time and the four channels of a set, Hz: how RAW and FILTERED start."""
+
+
 @dataclass(frozen=True)
 class _Rgbc:
-    """The board time and the four channels of a set, Hz (the fields RAW and FILTERED share)."""
+    """The fields of :data:`RGBC_LAYOUT` (the ones RAW and FILTERED share)."""
 
     t_us: int = 0
     red: float = 0.0
@@ -305,7 +489,7 @@ class Raw(_Rgbc, Message):
 
     TYPE: ClassVar[int] = 0x10
     NAME: ClassVar[str] = "RAW"
-    FORMAT: ClassVar[str] = "<IffffB"
+    LAYOUT: ClassVar[Layout] = (*RGBC_LAYOUT, ("flags", "B"))
     flags: int = 0
 
 
@@ -315,7 +499,7 @@ class Filtered(_Rgbc, Message):
 
     TYPE: ClassVar[int] = 0x11
     NAME: ClassVar[str] = "FILTERED"
-    FORMAT: ClassVar[str] = "<Iffff"
+    LAYOUT: ClassVar[Layout] = RGBC_LAYOUT
 
 
 @dataclass(frozen=True)
@@ -324,7 +508,7 @@ class Decision(Message):
 
     TYPE: ClassVar[int] = 0x12
     NAME: ClassVar[str] = "DECISION"
-    FORMAT: ClassVar[str] = "<IB"
+    LAYOUT: ClassVar[Layout] = (("t_us", "I"), ("class_id", "B"))
     t_us: int = 0
     class_id: int = 0
 
@@ -335,21 +519,9 @@ class Ack(Message):
 
     TYPE: ClassVar[int] = 0x20
     NAME: ClassVar[str] = "ACK"
-    FORMAT: ClassVar[str] = "<BH"
+    LAYOUT: ClassVar[Layout] = (("command_type", "B"), ("command_seq", "H"))
     command_type: int = 0
     command_seq: int = 0
-
-
-ERROR_NAMES: Final[dict[int, str]] = {
-    1: "BAD_LENGTH (the payload length is wrong for the command)",
-    2: "BAD_VALUE (a setting is out of range)",
-    3: "BUSY (the command needs streaming off)",
-    4: "TX_OVERFLOW (frames dropped for a full transmit buffer)",
-}
-ERR_BAD_LENGTH: Final[int] = 1
-ERR_BAD_VALUE: Final[int] = 2
-ERR_BUSY: Final[int] = 3
-ERR_TX_OVERFLOW: Final[int] = 4
 
 
 @dataclass(frozen=True)
@@ -358,7 +530,7 @@ class Error(Message):
 
     TYPE: ClassVar[int] = 0x21
     NAME: ClassVar[str] = "ERROR"
-    FORMAT: ClassVar[str] = "<BBH"
+    LAYOUT: ClassVar[Layout] = (("code", "B"), ("command_type", "B"), ("command_seq", "H"))
     code: int = 0
     command_type: int = 0
     command_seq: int = 0
@@ -370,11 +542,19 @@ class Error(Message):
 
 @dataclass(frozen=True)
 class Stats(Message):
-    """STATS (0x22): the board's receive counters and transmit faults."""
+    """STATS (0x22): the board's receive counters and transmit faults, in ``LAYOUT`` order."""
 
     TYPE: ClassVar[int] = 0x22
     NAME: ClassVar[str] = "STATS"
-    FORMAT: ClassVar[str] = "<7H"
+    LAYOUT: ClassVar[Layout] = (
+        ("crc_errors", "H"),
+        ("malformed", "H"),
+        ("oversized", "H"),
+        ("unknown", "H"),
+        ("seq_gaps", "H"),
+        ("tx_dropped", "H"),
+        ("resets", "H"),
+    )
     crc_errors: int = 0
     malformed: int = 0
     oversized: int = 0
@@ -383,6 +563,16 @@ class Stats(Message):
     tx_dropped: int = 0
     resets: int = 0
 
+    @classmethod
+    def wrapped(cls, **counts: int) -> Stats:
+        """The STATS of counters of any size: the low 16 bits of each (they wrap like seq),
+        0 for one not given."""
+        return cls(**{name: count % SEQ_MOD for name, count in counts.items()})
+
+
+STATS_FIELDS: Final[tuple[str, ...]] = tuple(name for name, _ in Stats.LAYOUT)
+"""The counters STATS carries, in wire order."""
+
 
 @dataclass(frozen=True)
 class Pong(Message):
@@ -390,7 +580,7 @@ class Pong(Message):
 
     TYPE: ClassVar[int] = 0x23
     NAME: ClassVar[str] = "PONG"
-    FORMAT: ClassVar[str] = "<II"
+    LAYOUT: ClassVar[Layout] = (("token", "I"), ("t_us", "I"))
     token: int = 0
     t_us: int = 0
 
@@ -425,7 +615,7 @@ class Ping(Message):
 
     TYPE: ClassVar[int] = 0x34
     NAME: ClassVar[str] = "PING"
-    FORMAT: ClassVar[str] = "<I"
+    LAYOUT: ClassVar[Layout] = (("token", "I"),)
     token: int = 0
 
 
@@ -448,6 +638,11 @@ HOST_MESSAGES: Final[dict[int, type[Message]]] = {
 ALL_MESSAGES: Final[dict[int, type[Message]]] = {**BOARD_MESSAGES, **HOST_MESSAGES}
 
 
+def payload_bytes(message: type[Message]) -> int:
+    """The payload size of a fixed-size message; the most bytes of one with a ``TAIL``."""
+    return struct.calcsize(message.FORMAT) + message.TAIL_MAX
+
+
 # ---- frames -------------------------------------------------------------------
 
 
@@ -455,9 +650,9 @@ def frame_bytes(message: Message, seq: int, version: int = PROTOCOL_VERSION) -> 
     """The decoded frame of ``message``: header, payload, CRC (no COBS, no delimiter)."""
     payload = message.payload()
     if len(payload) > MAX_PAYLOAD:
-        raise ProtocolError(f"{message.NAME} payload of {len(payload)} bytes is over 56")
-    body = struct.pack("<BBH", version, message.TYPE, seq % SEQ_MOD) + payload
-    return body + struct.pack("<H", crc16_ccitt_false(body))
+        raise ProtocolError(f"{message.NAME} payload of {len(payload)} bytes is over {MAX_PAYLOAD}")
+    body = struct.pack(HEADER_FORMAT, version, message.TYPE, seq % SEQ_MOD) + payload
+    return body + struct.pack(CRC_FORMAT, crc16_ccitt_false(body))
 
 
 def encode_frame(message: Message, seq: int) -> bytes:
@@ -490,10 +685,10 @@ def decode_frame(
         raise ProtocolError(f"frame of {len(data)} bytes is shorter than {MIN_FRAME}")
     if len(data) > MAX_FRAME:
         raise ProtocolError(f"frame of {len(data)} bytes is longer than {MAX_FRAME}")
-    (crc,) = struct.unpack_from("<H", data, len(data) - CRC_BYTES)
+    (crc,) = struct.unpack_from(CRC_FORMAT, data, len(data) - CRC_BYTES)
     if crc16_ccitt_false(data[:-CRC_BYTES]) != crc:
         raise ProtocolError("CRC mismatch", "crc_errors")
-    version, type_code, seq = struct.unpack_from("<BBH", data)
+    version, type_code, seq = struct.unpack_from(HEADER_FORMAT, data)
     payload = data[HEADER_BYTES:-CRC_BYTES]
     try:
         if version != PROTOCOL_VERSION:
@@ -578,9 +773,6 @@ class FrameReader:
             self._buf.clear()
             start = end + 1
         return frames
-
-    def feed_all(self, chunks: Iterable[bytes]) -> list[Frame]:
-        return [frame for chunk in chunks for frame in self.feed(chunk)]
 
     def _track(self, seq: int) -> None:
         if self._last_seq is not None:

@@ -76,7 +76,8 @@ def port_error(port: str, err: BaseException) -> DeviceError:
 
 
 class SerialTransport:
-    """A serial port (or pty) at 115200 8N1, opened exclusively.
+    """A serial port (or pty) at ``baud`` 8N1 (default :data:`BAUD`, the colour board's
+    115200; the session file sets each device's), opened exclusively.
 
     Opening an UNO's port resets it (DTR), as the protocol expects.
     """

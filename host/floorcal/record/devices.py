@@ -1,6 +1,6 @@
 """The drivers the recorder runs, one per session-file device kind.
 
-``colour_board`` is :class:`ColourBoardDevice`, a :class:`~floorcal.record.readings.Device`
+``colour_board`` is :class:`ColourBoardDevice`, a :class:`~floorcal.device.readings.Device`
 over :class:`floorcal.device.client.SensorBoard`; ``urg04lx`` is
 :class:`floorcal.device.hokuyo.HokuyoUrg` and ``pioneer``
 :class:`floorcal.device.p2os.PioneerP2os`, each on a serial port at the
@@ -14,24 +14,20 @@ from collections.abc import Callable, Iterator
 from typing import TYPE_CHECKING
 
 from floorcal.device.protocol import (
-    LED_ALTERNATE,
-    LED_OFF,
-    LED_ON,
     Decision,
     Raw,
     Settings,
     cobs_encode,
     frame_bytes,
+    settings_from_options,
 )
+from floorcal.device.readings import ColourReading, Device, FloorReading, Reading, Stamp
 from floorcal.device.transport import BAUD, DeviceError
-from floorcal.record.readings import ColourReading, Device, FloorReading, Reading, Stamp
 from floorcal.record.session_file import DeviceSpec
 
 if TYPE_CHECKING:
     from floorcal.device.client import SensorBoard, StreamEvent
 
-LED_CODES = {"on": LED_ON, "off": LED_OFF, "alternate": LED_ALTERNATE}
-SCALING_CODES = {2: 1, 20: 2, 100: 3}
 _RAW_WIRE_S = (len(cobs_encode(frame_bytes(Raw(0, 0.0, 0.0, 0.0, 0.0, 0), 0))) + 1) * 10 / BAUD
 _DECISION_WIRE_S = (len(cobs_encode(frame_bytes(Decision(0, 0), 0))) + 1) * 10 / BAUD
 POLL_S = 0.05
@@ -62,11 +58,7 @@ class ColourBoardDevice:
         return int(c.crc_errors + c.malformed + c.oversized + c.unknown)
 
     def _settings(self) -> Settings:
-        led = LED_CODES[self.spec.leds]
-        gate = self.spec.gate_us
-        if gate is None:
-            gate = 1000 if led == LED_ALTERNATE else 2250
-        return Settings(gate_us=gate, scaling=SCALING_CODES[self.spec.scaling], led_mode=led)
+        return settings_from_options(self.spec.leds, self.spec.scaling, self.spec.gate_us)
 
     def open(self) -> None:
         from floorcal.device.client import SensorBoard

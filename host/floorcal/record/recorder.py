@@ -45,11 +45,7 @@ from typing import TYPE_CHECKING, Any
 
 import floorcal
 from floorcal.device.clock import ClockMapper
-from floorcal.errors import FloorcalError
-from floorcal.log.schemas import ODOM_TOPIC
-from floorcal.log.stream_writer import StreamWriter
-from floorcal.record.devices import make_device
-from floorcal.record.readings import (
+from floorcal.device.readings import (
     ColourReading,
     Device,
     FloorReading,
@@ -58,6 +54,10 @@ from floorcal.record.readings import (
     Stamp,
     WheelReading,
 )
+from floorcal.errors import FloorcalError
+from floorcal.log.schemas import ODOM_TOPIC
+from floorcal.log.stream_writer import StreamWriter
+from floorcal.record.devices import make_device
 from floorcal.record.session_file import DeviceSpec, SessionFile
 
 if TYPE_CHECKING:
