@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -61,3 +65,27 @@ def make_session(seconds: float = 5.0, lasers: int = 2, seed: int = 0) -> Sessio
 @pytest.fixture
 def session() -> Session:
     return make_session()
+
+
+# What a fresh interpreter loads for a command (start-up tests).
+HEAVY = ("sklearn", "skl2onnx", "onnx", "onnxruntime", "matplotlib", "numba", "scipy", "cma")
+CLASSIFIER = ("sklearn", "skl2onnx", "onnx", "onnxruntime")
+
+# Runs the command in a fresh interpreter, then prints the top-level packages it loaded.
+PROBE = """
+import json, sys
+from floorcal.cli.main import main
+try:
+    status = main(sys.argv[1:])
+except SystemExit as exit:
+    status = exit.code
+print(json.dumps({"status": status, "loaded": sorted({m.split(".")[0] for m in sys.modules})}))
+"""
+
+
+def loaded_by(*args: str) -> tuple[int, set[str]]:
+    done = subprocess.run(
+        [sys.executable, "-c", PROBE, *args], capture_output=True, text=True, check=True
+    )
+    report = json.loads(done.stdout.strip().splitlines()[-1])
+    return report["status"], set(report["loaded"])

@@ -131,7 +131,7 @@ def test_usage_errors(capsys: pytest.CaptureFixture[str]) -> None:
 
 @pytest.mark.parametrize("command", ["sensor", "flash"])
 def test_help_loads_no_heavy_library(command: str) -> None:
-    from test_startup import HEAVY, loaded_by
+    from conftest import HEAVY, loaded_by
 
     status, loaded = loaded_by(command, "--help")
     assert status == 0

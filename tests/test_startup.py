@@ -3,36 +3,12 @@ classifier's (scikit-learn, ONNX). Timings are in benchmarks/bench_startup.py.""
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
+from conftest import CLASSIFIER, HEAVY, loaded_by
 from floorcal.cli.main import main
-
-HEAVY = ("sklearn", "skl2onnx", "onnx", "onnxruntime", "matplotlib", "numba", "scipy", "cma")
-CLASSIFIER = ("sklearn", "skl2onnx", "onnx", "onnxruntime")
-
-# Runs the command in a fresh interpreter, then prints the top-level packages it loaded.
-PROBE = """
-import json, sys
-from floorcal.cli.main import main
-try:
-    status = main(sys.argv[1:])
-except SystemExit as exit:
-    status = exit.code
-print(json.dumps({"status": status, "loaded": sorted({m.split(".")[0] for m in sys.modules})}))
-"""
-
-
-def loaded_by(*args: str) -> tuple[int, set[str]]:
-    done = subprocess.run(
-        [sys.executable, "-c", PROBE, *args], capture_output=True, text=True, check=True
-    )
-    report = json.loads(done.stdout.strip().splitlines()[-1])
-    return report["status"], set(report["loaded"])
 
 
 @pytest.mark.parametrize(
