@@ -35,6 +35,7 @@ from typing import Any
 
 import yaml
 
+from floorcal.log.messages import yaw_quaternion
 from floorcal.robot.calibration import TIME_OFFSET, Calibration, WheelParams
 
 PARENT_FRAME = "base_link"
@@ -93,11 +94,6 @@ def safe_names(names: Iterable[str]) -> dict[str, str]:
 
 
 # --- calibration.yaml ---------------------------------------------------------------------------
-
-
-def yaw_quaternion(yaw: float) -> dict[str, float]:
-    """The unit quaternion (x, y, z, w) of a rotation by ``yaw`` about z."""
-    return {"x": 0.0, "y": 0.0, "z": math.sin(yaw / 2.0), "w": math.cos(yaw / 2.0)}
 
 
 def static_transform_command(laser: str, x: float, y: float, yaw: float) -> str:

@@ -16,6 +16,8 @@ from floorcal.device.protocol import (
     GATE_STEP_US,
     LED_MODES,
     SCALING_CODES,
+    STATS_FIELDS,
+    Counters,
     settings_from_options,
 )
 
@@ -28,8 +30,8 @@ if TYPE_CHECKING:
     from floorcal.device.client import BoardInfo, SensorBoard, StreamEvent
     from floorcal.device.protocol import Decision, Filtered, Raw, Settings, Stats
 
-HOST_COUNTERS = ("crc_errors", "malformed", "oversized", "unknown", "seq_gaps")
-BOARD_COUNTERS = (*HOST_COUNTERS, "tx_dropped", "resets")
+BOARD_COUNTERS = STATS_FIELDS  # in the order STATS sends them
+HOST_COUNTERS = tuple(k for k in STATS_FIELDS if k in Counters.__dataclass_fields__)
 STREAMS = ("RAW", "FILTERED", "DECISION")
 
 

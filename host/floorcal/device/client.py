@@ -49,6 +49,8 @@ from typing import Final
 from floorcal.device.clock import Clock, ClockMapper, RealClock
 from floorcal.device.protocol import (
     PROTOCOL_VERSION,
+    SEQ_MOD,
+    STREAM_ALL,
     Ack,
     Decision,
     Error,
@@ -210,7 +212,7 @@ class SensorBoard:
     # -- frames --------------------------------------------------------------------
     def _send(self, message: Message) -> int:
         seq = self._seq
-        self._seq = (self._seq + 1) % 65536
+        self._seq = (self._seq + 1) % SEQ_MOD
         self.transport.write(encode_frame(message, seq))
         return seq
 
@@ -440,7 +442,7 @@ class SensorBoard:
             except DeviceDisconnected:
                 yield self._recover("unplugged")
                 continue
-            streams = self.settings.streams if self.settings else 0b111
+            streams = self.settings.streams if self.settings else STREAM_ALL
             if (
                 streams
                 and not self._samples

@@ -28,6 +28,8 @@ from dataclasses import dataclass, replace
 
 from floorcal.device.protocol import (
     BOARD_MESSAGES,
+    CRC_FORMAT,
+    HEADER_FORMAT,
     MAX_ENCODED,
     MAX_PAYLOAD,
     PROTOCOL_VERSION,
@@ -188,8 +190,8 @@ def fuzz_reader(n_frames: int, seed: int = 0) -> FuzzReport:
             type_code = rng.randrange(256)
             version = PROTOCOL_VERSION if rng.random() < 0.7 else rng.randrange(256)
             payload = bytes(rng.randrange(256) for _ in range(rng.randrange(MAX_PAYLOAD + 1)))
-            body = struct.pack("<BBH", version, type_code, seq) + payload
-            body += struct.pack("<H", crc16_ccitt_false(body))
+            body = struct.pack(HEADER_FORMAT, version, type_code, seq) + payload
+            body += struct.pack(CRC_FORMAT, crc16_ccitt_false(body))
             parts.append(cobs_encode(body) + b"\x00")
         elif kind < 0.80:
             parts.append(_mutate(rng, encode_frame(random_board_message(rng), seq)))

@@ -15,12 +15,13 @@ from typing import Any, Final
 import yaml
 
 from floorcal.atomic import replacing
+from floorcal.device.protocol import LED_MODES, SCALING_CODES
 from floorcal.errors import FloorcalError
 from floorcal.yaml_file import first_unknown, read_yaml, unknown
 
 KINDS: Final[tuple[str, ...]] = ("urg04lx", "pioneer", "colour_board")
 DEFAULT_BAUD: Final[dict[str, int]] = {"urg04lx": 115200, "pioneer": 9600, "colour_board": 115200}
-LED_MODES: Final[tuple[str, ...]] = ("on", "off", "alternate")
+LED_MODE_NAMES: Final[tuple[str, ...]] = tuple(LED_MODES)  # the protocol's, the default first
 
 _COMMON = ("kind", "port", "baud")
 _KEYS: Final[dict[str, tuple[str, ...]]] = {
@@ -132,15 +133,19 @@ def _device(name: str, data: Any) -> DeviceSpec:
             extra[key] = sign
     elif kind == "colour_board":
         leds = data.get("leds", "on")
-        if leds not in LED_MODES:
-            raise SessionFileError(f"{where}.leds: {unknown(str(leds), LED_MODES, 'LED mode')}")
+        if leds not in LED_MODE_NAMES:
+            raise SessionFileError(
+                f"{where}.leds: {unknown(str(leds), LED_MODE_NAMES, 'LED mode')}"
+            )
         extra["leds"] = leds
         if data.get("gate_us") is not None:
             extra["gate_us"] = _int(data["gate_us"], f"{where}.gate_us", 1)
         scaling = _int(data.get("scaling", 100), f"{where}.scaling")
-        if scaling not in (2, 20, 100):
+        if scaling not in SCALING_CODES:
+            percents = sorted(SCALING_CODES)
             raise SessionFileError(
-                f"{where}.scaling must be 2, 20 or 100 (per cent), got {scaling}"
+                f"{where}.scaling must be {', '.join(map(str, percents[:-1]))} or "
+                f"{percents[-1]} (per cent), got {scaling}"
             )
         extra["scaling"] = scaling
     return DeviceSpec(name, kind, port, baud, **extra)
