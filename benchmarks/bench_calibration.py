@@ -1,12 +1,15 @@
 """Accuracy, optimality and honesty of the calibration on simulated sessions with truth.
 
-For each world and seed: simulate a 350 s session (two floors, two lasers), calibrate it
-with each preset and print, against the simulator's truth (floorcal.truth):
+For each world and seed: simulate a session (350 s, two floors, two lasers; the corridor:
+600 s, three floors, lasers whose stamps are 60 and 30 ms late, :data:`SETUPS`), calibrate
+it with each preset and print, against the simulator's truth (floorcal.truth):
 
 - every parameter's error, with its reported spread (±) and whether it is determined;
 - the optimality gap: the optimised objective at the result minus at the true
   parameters, on the same scans (>= 0: the optimiser reached at least the truth's value);
-- the worst wheel error (%), laser x/y error (mm) and yaw error (deg), and the time;
+- the worst wheel error (%), laser x/y error (mm), yaw error (deg) and time offset error
+  (ms; an offset not calibrated counts as its whole truth), the objective the default
+  chose and why, and the time;
 
 then, per preset over all sessions, the fraction of parameter errors within 1x and 2x
 their reported ±, and the consistency S(i) (eq. 10) between two seeds of one world.
@@ -14,7 +17,9 @@ their reported ±, and the consistency S(i) (eq. 10) between two seeds of one wo
 Targets (default preset): gap >= 0 on every session; worst wheel error <= 0.10 %, laser
 x/y <= 0.3 mm; errors within 1x / 2x their ± at least 68 % / 90 % and at most 99 % / 100 %,
 the median error / ± between 0.5 and 1.
-Run: python benchmarks/bench_calibration.py [--worlds paper_room l_office]
+Corridor targets (default): worst wheel error <= 0.2 %, laser x/y <= 1 mm, time offsets
+within 3 ms, every error within 2x its ±.
+Run: python benchmarks/bench_calibration.py [--worlds paper_room l_office corridor]
      [--seeds 1 2 3 4 5] [--runs default paper]
 """
 
@@ -36,8 +41,20 @@ from floorcal.calib.params import truth_of
 from floorcal.cli.compare import consistency
 from floorcal.log.mcap_io import read_session, write_session
 from floorcal.robot.calibration import Calibration
-from floorcal.sim.simulate import SimConfig, simulate
+from floorcal.sim.simulate import DEFAULT_LASERS, SimConfig, simulate
 from floorcal.sim.world import builtin_world_path, load_world
+
+# Worlds whose sessions differ from the default 350 s: the corridor's drive is 600 s and
+# its lasers' scans are stamped 60 ms and 30 ms after they were measured (a USB laser's
+# latency), so the calibration must find both time offsets on its own.
+SETUPS: dict[str, dict] = {
+    "corridor": {
+        "duration": 600.0,
+        "lasers": {m.name: {"x": m.x, "y": m.y, "yaw": m.yaw, "time_offset": m.time_offset,
+                            "latency": latency}
+                   for m, latency in zip(DEFAULT_LASERS, (0.060, 0.030), strict=True)},
+    },
+}  # fmt: skip
 
 RUNS = {
     "default": ("default", {}),
@@ -54,6 +71,8 @@ def _error(name: str, value: float, true: float) -> tuple[float, str]:
         return math.degrees(math.remainder(value - true, 2 * math.pi)), "deg"
     if key in ("x", "y"):
         return 1000 * (value - true), "mm"
+    if key == "time_offset":
+        return 1000 * (value - true), "ms"
     return 100 * (value / true - 1), "%"
 
 
@@ -72,7 +91,7 @@ def measure(session_path: Path, run: str) -> dict:
         wall = time.perf_counter() - t0
         problem = calibrator.prepare(session)
     final = problem.refinement() if settings.refine_evaluations else problem
-    objective = objective_for(final, settings)
+    objective = objective_for(final, result.settings)  # the objective it optimised
     x_true = problem.space.vector(truth)
     at_result, at_truth = objective(np.stack([result.x, x_true]))
     rows = []
@@ -82,8 +101,15 @@ def measure(session_path: Path, run: str) -> dict:
         sd = abs(_error(name, true + spread, true)[0]) if spread > 0 else math.nan
         determined = result.determination[name].determined
         rows.append((name, error, sd, unit, determined))
+    offsets = {j: truth.pose_of(j).time_offset for j in truth.lasers}
+    for scan in result.time_offset_scans:  # an offset not calibrated: its error is the truth's
+        if not scan.found:
+            rows.append((f"{scan.laser}.time_offset", -1000 * offsets[scan.laser], math.nan,
+                         "ms", False))  # fmt: skip
+    choice = result.checks.get("objective_choice", {}).get("reason", settings.objective)
     return {"result": result.calibration, "rows": rows, "gap": float(at_result - at_truth),
-            "truth_value": float(at_truth), "wall": wall, "seconds": result.seconds}  # fmt: skip
+            "truth_value": float(at_truth), "wall": wall, "seconds": result.seconds,
+            "choice": choice, "warnings": result.warnings}  # fmt: skip
 
 
 def summary(m: dict) -> str:
@@ -91,12 +117,14 @@ def summary(m: dict) -> str:
     wheel = max(abs(e) for _, e, _, u, _ in rows if u == "%")
     xy = max(abs(e) for _, e, _, u, _ in rows if u == "mm")
     yaw = max(abs(e) for _, e, _, u, _ in rows if u == "deg")
+    offset = max((abs(e) for _, e, _, u, _ in rows if u == "ms"), default=0.0)
     rel = 100 * m["gap"] / abs(m["truth_value"]) if m["truth_value"] else math.nan
     z = [abs(e) / sd for _, e, sd, _, d in rows if d and sd > 0]
     median = f"{np.median(z):.2f}" if z else "-"
     return (f"{m['wall']:.1f} s; gap {m['gap']:+.4g} ({rel:+.3f} % of the truth's value); "
-            f"worst error {wheel:.3f} % wheels, {xy:.2f} mm laser x/y, {yaw:.3f} deg yaw; "
-            f"median error / ± {median}")
+            f"worst error {wheel:.3f} % wheels, {xy:.2f} mm laser x/y, {yaw:.3f} deg yaw, "
+            f"{offset:.1f} ms time offset; median error / ± {median}; within 2x ± "
+            f"{np.mean(np.array(z) <= 2):.0%}; objective {m['choice']}")
 
 
 def main() -> None:
@@ -108,7 +136,7 @@ def main() -> None:
     results: dict[str, dict[tuple[str, int], dict]] = {run: {} for run in args.runs}
     with tempfile.TemporaryDirectory() as tmp:
         for world in args.worlds:
-            config = SimConfig.default()
+            config = SimConfig.from_dict(SETUPS.get(world, {}), source=f"{world} setup")
             config.world = load_world(builtin_world_path(world))
             for seed in args.seeds:
                 log = Path(tmp) / f"{world}-{seed}.mcap"
@@ -134,6 +162,13 @@ def main() -> None:
               f"{np.median([m['wall'] for m in ms]):.1f} s")  # fmt: skip
         for world in args.worlds:
             seeds = sorted(s for w, s in results[run] if w == world)
+            rows = [r for s in seeds for r in results[run][(world, s)]["rows"]]
+            zw = np.array([abs(e) / sd for _, e, sd, _, d in rows if d and sd > 0])
+            print(f"{run} {world} over {len(seeds)} seeds: worst wheel error "
+                  f"{max(abs(e) for _, e, _, u, _ in rows if u == '%'):.3f} %, laser x/y "
+                  f"{max(abs(e) for _, e, _, u, _ in rows if u == 'mm'):.2f} mm, time offset "
+                  f"{max((abs(e) for _, e, _, u, _ in rows if u == 'ms'), default=0.0):.1f} ms; "
+                  f"errors within 2x their ± {np.mean(zw <= 2):.1%} of {zw.size}")  # fmt: skip
             if len(seeds) >= 2:
                 a = _flat(results[run][(world, seeds[0])]["result"])
                 b = _flat(results[run][(world, seeds[1])]["result"])

@@ -2,7 +2,9 @@
 
 The BreezySLAM Mines rover logs exp1.dat and exp2.dat (the same robot on the same floor,
 44 m drives with few turns and no turns on the spot) are calibrated with the shipped
-rover config (floorcal/data/breezyslam_rover.yaml) and a preset. Printed per log: every
+rover config (floorcal/data/breezyslam_rover.yaml: bounds and nominal values only) and a
+preset. Printed per log: the objective the calibration chose and why, what it found of
+the laser's time offset, the warnings about peaks and the nominal, then every
 parameter with its spread (±) and whether the log determines it, and the map's quality
 at the nominal and at the calibrated parameters by the objective optimised and by the
 paper's I(m), on the same scans; then, for every parameter both logs determine, whether
@@ -98,7 +100,15 @@ def main() -> None:
             t0 = time.perf_counter()
             result = Calibrator(config, settings).fit(session)
         results[name] = result
-        print(f"\n{name}: {time.perf_counter() - t0:.1f} s, {result.evaluations} evaluations")
+        print(f"\n{name}: {time.perf_counter() - t0:.1f} s, {result.evaluations} evaluations, "
+              f"{result.settings.restarts} restart(s)")
+        choice = result.checks.get("objective_choice", {})
+        print(f"   objective: {choice.get('reason', result.settings.objective)}")
+        for scan in result.time_offset_scans:
+            print(f"   {scan.describe()}")
+        for text in result.warnings:
+            if "more than one peak" in text or "below the nominal" in text:
+                print(f"   warning: {text}")
         print(f"   {result.settings.objective}: nominal {result.nominal_objective_value:.5g} "
               f"-> calibrated {result.objective_value:.5g}; I(m) of every 5th scan: nominal "
               f"{result.nominal_map_information:.4f} -> calibrated "

@@ -202,10 +202,10 @@ def test_convert_command_bad_input_is_one_line(
 @pytest.fixture(scope="module")
 def calibrated(real: dict[str, Session]) -> dict[str, CalibrationResult]:
     """Both logs calibrated with the rover config, the paper preset on a small budget
-    (with I(m) as its objective: the rover config asks for thinness)."""
+    (I(m) as its objective; the rover config holds only bounds and nominal values)."""
     config = load_robot_config(rover_config_path())
     assert set(config.lasers) == {"laser"} and not config.floors
-    assert config.calibration == {"objective": "thinness", "restarts": 3}
+    assert config.calibration == {}  # what the robot is, no calibration settings
     # Every 20th scan and 10 generations: a few seconds, still a clear gain over nominal.
     overrides = {"scan_step": 20, "generations": 10, "swarm_size": 40, "seed": 0,
                  "objective": "map_information", "restarts": 1}  # fmt: skip

@@ -308,14 +308,19 @@ def test_refinement_is_seeded_and_leaves_numpy_global_state_alone(drive: Session
     assert np.array_equal(first.x, again.x) and np.array_equal(first.spread, again.spread)
     assert first.history == again.history
     assert not np.array_equal(first.x, other.x)
-    # Progress reports every stage in order, with its own 1-based count.
-    stages = [p.stage for p in seen]
-    assert stages == sorted(stages, key=["swarm", "refine", "spread", "checks"].index)
-    assert stages[-1] == "checks" and seen[-1].evaluations == first.evaluations
-    refine = [p for p in seen if p.stage == "refine"]
-    assert [p.generation for p in refine] == list(range(1, len(refine) + 1))
-    assert refine[-1].evaluations <= FAST["generations"] * FAST["swarm_size"] + 60
-    assert all(p.best >= p.mean for p in refine)
+    # Progress reports every stage in order for each objective the default tries (named
+    # in every report), each stage with its own 1-based count, then the checks.
+    objectives = list(dict.fromkeys(p.objective for p in seen))
+    assert objectives == ["crispness", "thinness"] and seen[-1].stage == "checks"
+    for name in objectives:
+        stages = [p.stage for p in seen if p.objective == name and p.stage != "checks"]
+        assert stages == sorted(stages, key=["swarm", "refine", "spread"].index), name
+        refine = [p for p in seen if p.stage == "refine" and p.objective == name]
+        assert [p.generation for p in refine] == list(range(1, len(refine) + 1))
+        assert all(p.best >= p.mean for p in refine)
+    first_refine = [p for p in seen if p.stage == "refine" and p.objective == "crispness"]
+    assert first_refine[-1].evaluations <= FAST["generations"] * FAST["swarm_size"] + 60
+    assert seen[-1].evaluations == first.evaluations
     evaluations = [p.evaluations for p in seen]
     assert evaluations == sorted(evaluations) and evaluations[-1] <= seen[-1].total_evaluations
 

@@ -119,7 +119,8 @@ def test_the_listed_default_departures_are_the_real_ones() -> None:
     for name, value in named.items():
         assert yaml.safe_load(value) == getattr(PRESETS["default"], name)
     words = ["zero", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten",
-             "eleven", "twelve", "thirteen", "fourteen", "fifteen"]  # fmt: skip
+             "eleven", "twelve", "thirteen", "fourteen", "fifteen", "sixteen",
+             "seventeen"]  # fmt: skip
     assert words.index(listed.group(1)) == len(differ)
 
 
@@ -243,7 +244,8 @@ def test_setting_values_that_mean_the_same_are_accepted() -> None:
          "single_floor: unknown material 'marbel' (did you mean 'marble'?)"),
         ("world: paper_rom\n",
          "world: no such built-in world or world file 'paper_rom' "
-         "(did you mean 'paper_room'? built-in worlds: l_office, paper_room, six_floors)"),
+         "(did you mean 'paper_room'? "
+         "built-in worlds: corridor, l_office, paper_room, six_floors)"),
     ],
 )  # fmt: skip
 def test_typos_in_the_simulator_config(tmp_path: Path, text: str, expected: str) -> None:
@@ -278,8 +280,8 @@ def test_simulate_command_with_an_unknown_world(
     assert main(["simulate", "--world", "nope", "--out", str(out)]) == 1
     err = capsys.readouterr().err.strip()
     assert "\n" not in err
-    assert err.endswith("nope: no such built-in world or world file "
-                        "(built-in worlds: l_office, paper_room, six_floors)"), err  # fmt: skip
+    listing = "(built-in worlds: corridor, l_office, paper_room, six_floors)"
+    assert err.endswith(f"nope: no such built-in world or world file {listing}"), err
     assert not out.exists()
 
 

@@ -17,14 +17,16 @@ from floorcal.calib.config import ConfigError, load_robot_config, parse_robot_co
 from floorcal.calib.covariance import widened
 from floorcal.calib.crispness import CrispnessObjective
 from floorcal.calib.engine import FLAT_DROP, UNDETERMINED_FRACTION, Calibrator, Determination
-from floorcal.calib.jackknife import SPREAD_SIGMA, parameter_spread
+from floorcal.calib.jackknife import PEAK_SPREADS, SPREAD_SIGMA, parameter_spread
 from floorcal.calib.problem import CalibrationWarning, build_problem, scan_step_for
 from floorcal.calib.result_file import calibration_json
 from floorcal.calib.stage import Run, StageResult
 from floorcal.log.session import Session, WheelData
 from floorcal.sim import SimConfig, simulate
 
-QUICK = {"generations": 4, "swarm_size": 10, "refine_evaluations": 60, "spread_evaluations": 30}
+# One objective (the default's `auto` runs two; tests/test_default_choices.py covers that).
+QUICK = {"generations": 4, "swarm_size": 10, "refine_evaluations": 60, "spread_evaluations": 30,
+         "objective": "crispness"}  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -161,7 +163,8 @@ def test_the_jackknife_refines_on_balanced_half_samples(drive: Session) -> None:
 
 def test_restarts_add_their_variance_to_the_jackknife(drive: Session) -> None:
     """With restarts, the spread is sqrt(jackknife of the best run^2 + the restarts'
-    variance): where the optimiser lands is part of the uncertainty. The jackknife
+    variance), or their span squared when they ended on different peaks: where the
+    optimiser lands is part of the uncertainty. The jackknife
     starts from the result with the best run's last search shape, widened."""
     config = load_robot_config(None)
     settings = settings_for("default", config, {**QUICK, "restarts": 3})
@@ -187,8 +190,25 @@ def test_restarts_add_their_variance_to_the_jackknife(drive: Session) -> None:
     spread = parameter_spread(problem, runs, space.from_unit(us[1]), settings, refine=known)
     x = space.from_unit(t)
     jackknife = np.sqrt(((x - x.mean(axis=0)) ** 2).mean(axis=0))
-    between = space.from_unit(us).std(axis=0, ddof=1)
+    ends = space.from_unit(us)
+    between = ends.std(axis=0, ddof=1)
+    # Restarts further apart than PEAK_SPREADS jackknife spreads are on different peaks:
+    # their whole span counts.
+    span = np.ptp(ends, axis=0)
+    between = np.where(span > PEAK_SPREADS * jackknife, span, between)
     assert calls == 14
+    np.testing.assert_allclose(spread, np.sqrt(jackknife**2 + between**2))
+
+    # Restarts that end close together (well within the jackknife's spread) add their
+    # standard deviation only.
+    near = 0.5 + 0.01 * (us - 0.5)
+    runs = [Run(StageResult(u, v, 0, []), near, StageResult(u, v, 0, [], shape))
+            for u, v, shape in zip(near, values, shapes, strict=True)]  # fmt: skip
+    calls = 0
+    us = near
+    spread = parameter_spread(problem, runs, space.from_unit(near[1]), settings, refine=known)
+    between = space.from_unit(near).std(axis=0, ddof=1)
+    assert np.all(np.ptp(space.from_unit(near), axis=0) < PEAK_SPREADS * jackknife)
     np.testing.assert_allclose(spread, np.sqrt(jackknife**2 + between**2))
 
 
@@ -290,8 +310,10 @@ def test_a_fixed_parameter_is_not_searched(drive: Session) -> None:
     assert result.fixed == [space.names[i] for i in fixed]
     # Planned and counted: no probes of the fixed parameters in the checks.
     swarm = QUICK["generations"] * QUICK["swarm_size"]
+    # The checks: the result and the nominal, two probes of each searched parameter and of
+    # each floor's scale, the result and the nominal by the other objective.
     planned = swarm + QUICK["refine_evaluations"] + 14 * QUICK["spread_evaluations"] + 2 + 2 * (
-        space.size - 3)  # fmt: skip
+        space.size - 3) + 2 * len(space.floors) + 2  # fmt: skip
     assert progress[-1].total_evaluations == planned
     assert result.evaluations <= planned
 
@@ -403,10 +425,14 @@ def test_nominal_parameters_from_the_config(drive: Session, tmp_path: Path) -> N
     assert out["map"] == {"projection": "rays", "scan_step": 5, "beam_step": 1,
                           "scans": len(result.problem.scans), "resolution": 0.025}  # fmt: skip
     # Every stage counts: the swarm, the refinement and the jackknife's 14 half-sample
-    # refinements (each CMA-ES stops at whole populations within its budget).
+    # refinements (each CMA-ES stops at whole populations within its budget), then the
+    # checks: the result and the nominal, two probes a parameter and a floor's scale, and
+    # the result and the nominal by the other objective.
     swarm = QUICK["generations"] * QUICK["swarm_size"]
+    space = result.problem.space
+    checks = 2 + 2 * space.size + 2 * len(space.floors) + 2
     assert swarm + QUICK["refine_evaluations"] < out["evaluations"] <= swarm + QUICK[
-        "refine_evaluations"] + 14 * QUICK["spread_evaluations"] + 2 + 2 * result.problem.space.size
+        "refine_evaluations"] + 14 * QUICK["spread_evaluations"] + checks
     assert list(out["stage_seconds"]) == ["prepare", "swarm", "refine", "spread", "checks",
                                           "report"]  # fmt: skip
     assert all(v >= 0 for v in out["stage_seconds"].values())

@@ -194,7 +194,7 @@ def drive() -> Session:
 @pytest.mark.parametrize(
     ("preset", "overrides", "drop"),
     [
-        ("default", {}, 0.05),  # crispness, the default preset's search
+        ("default", {"objective": "crispness"}, 0.05),  # crispness, one of the default's
         ("paper", {}, 5e-4),  # I(m), virtual scan
         ("paper", {"projection": "rays"}, 5e-4),  # I(m), rays
     ],

@@ -77,10 +77,12 @@ def test_json_has_the_contract_shape_and_round_trips(calibrated):
         _numbers(entry, LASER)
     assert type(data["map_information"]) is float
     assert data["map_information"] == pytest.approx(result.map_information)
-    # Two swarms of 3 x 12, then the result and the nominal point and two probes of each
-    # of the 12 parameters (the checks of what the log determines).
-    size = result.problem.space.size
-    assert type(data["evaluations"]) is int and data["evaluations"] == 2 * 3 * 12 + 2 + 2 * size
+    # Two swarms of 3 x 12, then the result and the nominal point, two probes of each of
+    # the 12 parameters and of each floor's translation scale (the checks of what the log
+    # determines), and the result and the nominal point by the other objective.
+    size, floors = result.problem.space.size, len(result.problem.space.floors)
+    assert type(data["evaluations"]) is int
+    assert data["evaluations"] == 2 * 3 * 12 + 2 + 2 * size + 2 * floors + 2
     assert type(data["elapsed_s"]) is float and data["elapsed_s"] > 0
     assert [h["generation"] for h in data["history"]] == [1, 2, 3]
     for h in data["history"]:

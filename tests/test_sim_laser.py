@@ -196,3 +196,45 @@ def test_scan_points_land_on_the_world(monkeypatch: pytest.MonkeyPatch) -> None:
     points = np.stack([ox + r * np.cos(bearing), oy + r * np.sin(bearing)], axis=1)[ok]
     assert np.abs(world.clearance(points)).max() < 0.06  # 3 sigma of 1 % at 4 m, + mm
     assert ok.mean() > 0.8
+
+
+def moving_path(duration: float = 3.0, dt: float = 0.001) -> TruePath:
+    """Straight at 0.08 m/s while turning at 0.3 rad/s, from (-1, 0) in SQUARE."""
+    n = round(duration / dt)
+    t = dt * np.arange(n + 1)
+    return TruePath(
+        dt=dt,
+        x=-1.0 + 0.08 * t,
+        y=np.zeros(n + 1),
+        yaw=0.3 * t,
+        v=np.full(n, 0.08),
+        w=np.full(n, 0.3),
+        kind=np.ones(n, dtype=np.int8),
+        label_index=np.zeros(n, dtype=np.int64),
+    )
+
+
+@pytest.mark.parametrize("latency", [0.0375, 0.1, 0.25])
+def test_latency_stamps_scans_later_with_the_same_ranges(latency: float) -> None:
+    """Measured at t, stamped t + latency: the same draws and ranges, stamps later by it;
+    scans stamped after the session's end are not in it."""
+    path, duration = moving_path(), 2.93  # the last scan is measured at 2.911 s
+    mount = LaserMount("laser1", 0.07, -0.14, -0.8, time_offset=0.012)
+    late = replace(mount, latency=latency)
+    model = UrgModel()
+    base = simulate_laser(SQUARE, mount, model, path, duration, 0.0, np.random.default_rng(4))
+    scans = simulate_laser(SQUARE, late, model, path, duration, 0.0, np.random.default_rng(4))
+    kept = len(scans.stamps)
+    assert kept == np.count_nonzero(base.stamps + latency <= duration) < len(base.stamps)
+    assert np.array_equal(scans.stamps, base.stamps[:kept] + latency)
+    assert np.array_equal(scans.ranges, base.ranges[:kept], equal_nan=True)
+    assert scans.stamps[-1] <= duration
+
+
+def test_latency_zero_is_the_default_and_has_no_truth_offset() -> None:
+    mount = LaserMount("laser1", 0.07, -0.14, -0.8, time_offset=0.012)
+    assert mount.latency == 0.0
+    assert mount.as_dict() == {"x": 0.07, "y": -0.14, "yaw": -0.8}
+    assert replace(mount, latency=0.03).as_dict() == {
+        "x": 0.07, "y": -0.14, "yaw": -0.8, "time_offset": -0.03,
+    }  # fmt: skip

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from floorcal.calib.params import truth_of
 from floorcal.errors import FloorcalError
 from floorcal.log.session import Session
 from floorcal.robot.kinematics import integrate_reference
@@ -206,6 +207,43 @@ def test_adding_a_laser_keeps_the_drive() -> None:
     assert set(three.truth["lasers"]) == {"laser1", "laser2", "laser3"}
 
 
+def test_laser_latency_from_yaml_delays_stamps_and_is_in_the_truth(tmp_path: Path) -> None:
+    """lasers.NAME.latency: scans measured as before, stamped that much later; the truth
+    gives calibration.json's time_offset (scans measured time_offset after their stamps)."""
+    lasers = "lasers:\n  front: {x: 0.1, y: 0.0, yaw: 0.0%s}\n  back: {x: -0.1, y: 0.0, yaw: 3.1}\n"
+    path = tmp_path / "sim.yaml"
+    path.write_text("duration: 20\nepoch: 0\n" + lasers % ", latency: 0.035")
+    config = SimConfig.from_yaml(path)
+    assert config.lasers[0].latency == 0.035 and config.lasers[1].latency == 0.0
+    late = simulate(config, seed=3)
+    path.write_text("duration: 20\nepoch: 0\n" + lasers % "")
+    base = simulate(SimConfig.from_yaml(path), seed=3)
+    front, front0 = late.lasers["front"], base.lasers["front"]
+    kept = len(front.stamps)
+    assert kept == np.count_nonzero(front0.stamps + 0.035 <= 20.0)  # none after the end
+    assert np.allclose(front.stamps - front0.stamps[:kept], 0.035, rtol=0, atol=1e-12)
+    assert np.array_equal(front.ranges, front0.ranges[:kept], equal_nan=True)
+    assert np.array_equal(late.lasers["back"].stamps, base.lasers["back"].stamps)
+    assert np.array_equal(late.wheels.position, base.wheels.position)
+    assert late.truth["lasers"]["front"] == {"x": 0.1, "y": 0.0, "yaw": 0.0, "time_offset": -0.035}
+    assert base.truth["lasers"]["front"] == {"x": 0.1, "y": 0.0, "yaw": 0.0}
+    assert late.truth["lasers"]["back"] == base.truth["lasers"]["back"]
+    truth = truth_of(late)
+    assert truth is not None and truth.pose_of("front").time_offset == -0.035
+    assert truth.pose_of("back").time_offset == 0.0
+
+
+def test_a_bad_laser_latency_is_a_one_line_sim_error() -> None:
+    for bad in (1.0, -0.001, float("nan"), float("inf")):
+        config = short_config()
+        config.lasers = [replace(config.lasers[0], latency=bad), config.lasers[1]]
+        with pytest.raises(SimError) as info:
+            simulate(config)
+        message = str(info.value)
+        assert message.startswith("lasers.laser1.latency must be in [0, 1) s"), message
+        assert "\n" not in message
+
+
 def test_single_floor_drive_from_yaml(tmp_path: Path) -> None:
     path = tmp_path / "sim.yaml"
     path.write_text("single_floor: marble\nduration: 20\n")
@@ -273,6 +311,10 @@ def test_yaml_overrides(tmp_path: Path) -> None:
         ("duration: [\n", "YAML syntax error"),
         ("- a\n", "config must be a mapping"),
         ("materials: {lino: {blue: 2}}\n", "materials.lino.blue must be in (0, 1]"),
+        ("lasers: {a: {x: 0, y: 0, yaw: 0, latency: 1.5}}\n", "a.latency must be in [0, 1) s"),
+        ("lasers: {a: {x: 0, y: 0, yaw: 0, latency: -0.01}}\n", "lasers.a.latency must be in"),
+        ("lasers: {a: {x: 0, y: 0, yaw: 0, latency: .nan}}\n", "lasers.a.latency must be finite"),
+        ("lasers: {a: {x: 0, y: 0, yaw: 0, latency: late}}\n", "lasers.a.latency must be a number"),
     ],
 )
 def test_bad_config_values_give_one_line_errors(tmp_path: Path, text: str, fragment: str) -> None:
@@ -329,3 +371,35 @@ def test_programmatic_misuse_is_a_sim_error() -> None:
     config.colour = replace(config.colour, mount_x=0.5)
     with pytest.raises(SimError, match="under the robot"):
         simulate(config)
+
+
+def test_the_corridor_drive_runs_its_length_with_every_kind_on_every_floor() -> None:
+    """A long world gets the long-world pacing; the rooms keep the old one (their plans
+    are pinned bit for bit by tests/test_log_messages.py)."""
+    from floorcal.sim.trajectory import (
+        KIND_CODE,
+        LONG_PACING,
+        ROOM_PACING,
+        TrajectoryConfig,
+        _Planner,
+        plan_trajectory,
+        render_path,
+    )
+    from floorcal.sim.world import builtin_world_names, builtin_world_path, load_world
+
+    config = TrajectoryConfig()
+    for name in builtin_world_names():
+        planner = _Planner(load_world(builtin_world_path(name)), config, np.random.default_rng())
+        assert planner.pacing is (LONG_PACING if name == "corridor" else ROOM_PACING), name
+    world = load_world(builtin_world_path("corridor"))
+    assert world.labels == ("lino", "carpet2", "marble")
+    plan = plan_trajectory(world, config, 600.0, np.random.default_rng(7))
+    path = render_path(plan, world, 600.0, 0.001)
+    assert path.x.min() < 1.0 and path.x.max() > 10.9
+    assert np.count_nonzero(np.diff(path.label_index)) >= 4
+    for index, label in enumerate(world.labels):
+        on = path.label_index == index
+        assert np.count_nonzero(on) * path.dt > 60.0, label
+        for kind in ("straight", "arc", "spin"):
+            seconds = np.count_nonzero(on & (path.kind == KIND_CODE[kind])) * path.dt
+            assert seconds > 5.0, (label, kind, seconds)

@@ -19,7 +19,7 @@ from typing import Any
 
 import yaml
 
-from floorcal.calib.objectives import OBJECTIVES
+from floorcal.calib.objectives import AUTO, OBJECTIVES
 from floorcal.errors import FloorcalError
 from floorcal.robot.calibration import LASER_KEYS, TIME_OFFSET, WHEEL_KEYS
 from floorcal.yaml_file import first_unknown, read_yaml, suggestion
@@ -75,6 +75,20 @@ class RobotConfig:
         sections = [self.odometry, *self.floors.values(), *self.lasers.values()]
         return all(lo == hi for bounds in sections for lo, hi in bounds.values())
 
+    def time_offset_given(self, laser: str) -> bool:
+        """Whether the config gives ``laser``'s time offset bounds (``[0, 0]``: none, fixed)."""
+        return TIME_OFFSET in self.lasers[laser]
+
+    def with_time_offsets(self, bounds: dict[str, Bounds]) -> RobotConfig:
+        """A copy with the time offset bounds of the lasers in ``bounds``, their nominal
+        offset the config's or 0 (the stamps as they are), even outside the bounds."""
+        lasers = {j: {**pose, TIME_OFFSET: bounds[j]} if j in bounds else dict(pose)
+                  for j, pose in self.lasers.items()}  # fmt: skip
+        given = self.nominal.get("lasers", {})
+        nominal_lasers = {j: {TIME_OFFSET: 0.0, **given.get(j, {})} if j in bounds
+                          else dict(given.get(j, {})) for j in self.lasers}  # fmt: skip
+        return replace(self, lasers=lasers, nominal={**self.nominal, "lasers": nominal_lasers})
+
     def nominal_time_offset(self, laser: str) -> float:
         """Nominal time offset of ``laser``: given, else 0 (the stamps as they are) if its
         bounds hold 0, else the middle of its bounds."""
@@ -105,7 +119,7 @@ class CalibrationSettings:
     median_window: int = 3  # beams, odd; 1 = off
     segment_jump: float = 0.1  # m; neighbouring beams further apart start a new segment
     virtual_beams: int = 1024  # beams over 360 degrees of the virtual scan
-    objective: str = "map_information"  # or "crispness", "thinness" (floorcal.calib.*)
+    objective: str = "map_information"  # or "crispness", "thinness"; "auto": chosen by measurement
     crisp_resolution: float = 0.01  # m, cell of the crispness splat grid
     thin_resolution: float = 0.2  # m, cell of the thinness moment grid (one wall's line each)
     window_turn: float = 0.0  # rad of turning per window of the crispness; 0 = whole drive
@@ -113,7 +127,7 @@ class CalibrationSettings:
     informants: int = 3
     generations: int = 40  # swarm evaluations, the initial one included
     asynchronous: bool = True  # SPSO-2011 as the reference (particles move one by one)
-    restarts: int = 1  # independent swarms (their spread joins the reported uncertainty)
+    restarts: int = 1  # independent swarms (their spread joins the reported uncertainty); 0: auto
     refine_evaluations: int = 0  # CMA-ES evaluations after the swarm; 0 = none (paper)
     refine_scan_step: int = 10  # scans of the refinement stage: every n-th
     search_scans: int = 0  # at least this many scans per laser in the search (0: scan_step)
@@ -127,6 +141,9 @@ class CalibrationSettings:
     scan_offset: int = 0  # first scan used (every scan_step-th from here)
     beam_step: int = 1  # use every n-th beam of each scan
     min_floor_run_s: float = 0.0  # /floor/class runs shorter than this join the floor before
+    # Look for the time offset of every laser whose config gives none over +-this many
+    # seconds before the search (floorcal.calib.time_offsets); 0: use the stamps as they are.
+    time_offset_scan: float = 0.0
     seed: int = 0
     threads: int = 0  # 0: all cores
 
@@ -147,13 +164,14 @@ class CalibrationSettings:
             "swarm_size",
             "informants",
             "generations",
-            "restarts",
             "virtual_beams",
             "refine_scan_step",
             "refine_min_scan_step",
         ):
             if getattr(self, key) < 1:
                 raise bad(key, "must be 1 or more")
+        if self.restarts < 0:
+            raise bad("restarts", "must be 0 (as many as the log's size allows) or more")
         if self.spread_blocks < 2 or self.spread_blocks & (self.spread_blocks - 1):
             raise bad("spread_blocks", f"= {self.spread_blocks} must be a power of 2 (2, 4, 8, "
                       "16, ...): the jackknife's half-samples are balanced by a Hadamard matrix")
@@ -165,9 +183,9 @@ class CalibrationSettings:
             raise bad("segment_jump", "must be positive")
         if self.projection not in ("virtual", "rays"):
             raise bad("projection", f"= {self.projection!r} must be 'virtual' or 'rays'")
-        if self.objective not in OBJECTIVES:
+        if self.objective not in (*OBJECTIVES, AUTO):
             raise bad("objective", f"= {self.objective!r} must be one of "
-                      + ", ".join(map(repr, OBJECTIVES)))  # fmt: skip
+                      + ", ".join(map(repr, (*OBJECTIVES, AUTO))))  # fmt: skip
         if not (math.isfinite(self.crisp_resolution) and 0.001 <= self.crisp_resolution <= 0.1):
             raise bad("crisp_resolution", "must be between 0.001 and 0.1 m")
         if not (math.isfinite(self.thin_resolution) and 0.02 <= self.thin_resolution <= 1.0):
@@ -185,6 +203,8 @@ class CalibrationSettings:
             raise bad("refine_sigma", "must be in (0, 1]")
         if not (math.isfinite(self.min_floor_run_s) and self.min_floor_run_s >= 0):
             raise bad("min_floor_run_s", "must be 0 or more seconds")
+        if not (math.isfinite(self.time_offset_scan) and 0 <= self.time_offset_scan <= 2.0):
+            raise bad("time_offset_scan", "must be between 0 (off) and 2 s")
         if self.threads < 0:
             raise bad("threads", "must be 0 (all cores) or more")
         if self.seed < 0:
@@ -196,11 +216,15 @@ PRESETS: dict[str, CalibrationSettings] = {
     # SPSO-2011 (asynchronous, as the reference), virtual-scan projection, I(m)
     # as the fitness, no refinement.
     "paper": CalibrationSettings(),
-    # Measured best (docs/calibration.md): the swarm on crispness over every 40th scan
-    # (80-160 a laser), CMA-ES refinement over every 10th (350-700 a laser, never more
-    # often than every 2nd), every 2nd beam, the balanced half-sample jackknife's spread.
+    # Measured best (docs/calibration.md): each laser's time offset looked for over
+    # +-0.3 s (three periods of a 10 Hz laser), the swarm over every 40th scan (80-160 a
+    # laser), CMA-ES refinement over every 10th (350-700 a laser, never more often than
+    # every 2nd), every 2nd beam, the balanced half-sample jackknife's spread; all of it
+    # with crispness and with thinness, keeping the one the drive's evidence prefers, and
+    # restarts as many as the log's size allows.
     "default": CalibrationSettings(
-        objective="crispness",
+        objective=AUTO,
+        restarts=0,
         projection="rays",
         scan_step=40,
         beam_step=2,
@@ -210,6 +234,7 @@ PRESETS: dict[str, CalibrationSettings] = {
         refine_sigma=0.02,
         spread_evaluations=150,
         min_floor_run_s=2.0,
+        time_offset_scan=0.3,
         window_turn=5.0,
         search_scans=80,
         refine_scans=350,

@@ -25,19 +25,21 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
 from floorcal.calib.config import CalibrationSettings, ConfigError, RobotConfig, all_fixed_message
-from floorcal.calib.jackknife import parameter_spread
+from floorcal.calib.jackknife import PEAK_SPREADS, parameter_spread
 from floorcal.calib.objective import MapObjective
-from floorcal.calib.objectives import Objective, objective_for
+from floorcal.calib.objectives import AUTO, AUTO_OBJECTIVES, Objective, objective_for, other_name
 from floorcal.calib.observability import summarise_motion
 from floorcal.calib.problem import (
     AT_BOUND_FRACTION,
+    CalibrationWarning,
     FreeSpace,
     ParameterSpace,
     Problem,
@@ -47,6 +49,7 @@ from floorcal.calib.problem import (
 from floorcal.calib.refine import refine
 from floorcal.calib.search import swarm_search
 from floorcal.calib.stage import Progress, Run, Tally, TracePoint
+from floorcal.calib.time_offsets import OffsetScan, scan_offsets
 from floorcal.log.session import Session
 from floorcal.robot.calibration import LASER_KEYS, TIME_OFFSET, WHEEL_KEYS, Calibration, ParamsError
 from floorcal.robot.integrator import integrate
@@ -74,6 +77,9 @@ class CalibrationResult:
     nominal_map_information: float = math.nan  # I(m) of the reported map, nominal parameters
     determination: dict[str, Determination] = field(default_factory=dict)  # by FLOOR.KEY name
     seconds: dict[str, float] = field(default_factory=dict)  # wall time of every stage
+    # The objective's choice and the checks of the result against the nominal parameters
+    # by the other objective (calibration.json's ``checks``); empty for an interrupted run.
+    checks: dict[str, Any] = field(default_factory=dict)
     # The stage a Ctrl-C stopped ("swarm", "refine", "spread", "checks"); "" for a whole run.
     # An interrupted result is the best point evaluated so far: no spread (NaN), no checks.
     interrupted_stage: str = ""
@@ -81,6 +87,12 @@ class CalibrationResult:
     @property
     def interrupted(self) -> bool:
         return bool(self.interrupted_stage)
+
+    @property
+    def time_offset_scans(self) -> tuple[OffsetScan, ...]:
+        """What the look for each laser's time offset before the search found (empty when
+        it did not run: the config gave every laser's, or the preset does not look)."""
+        return self.problem.time_offset_scans
 
     @property
     def fixed(self) -> list[str]:
@@ -143,6 +155,12 @@ MIN_BLOCKS = 3
 half-samples without those stretches have no scans on it to re-estimate its parameters
 from, so the jackknife's spread says nothing about how well the drive determines them."""
 
+RESTART_BEAMS = 400_000
+"""With ``restarts: 0``: a log's restarts are this many beams over its refinement's (a 350 s
+two-laser drive has 480,000: one restart; the real rover's 44 m one-laser drives 130,000:
+three), so that they cost about what one restart of the former does."""
+MAX_AUTO_RESTARTS = 3
+
 FLAT_STEP = 0.1  # fraction of a parameter's search range probed either side of the result
 FLAT_DROP = 1e-3  # relative fall of the objective over FLAT_STEP below which it is flat
 HISTORY_MAPS = 8  # history entries (evenly spaced, and the last) whose I(m) is computed
@@ -164,12 +182,16 @@ class Determination:
     at_bound: bool
     blocks: int = MIN_BLOCKS  # jackknife stretches that hold its floor (all, for a laser)
     fixed: bool = False  # by the config (min = max): not searched, nothing to determine
+    # A wheel radius: the relative fall of the objective when its floor's translation
+    # scale (both radii and the separation) moves by scale_step either way; NaN otherwise.
+    scale_drop: float = math.nan
+    scale_step: float = math.nan  # relative
 
     @property
     def determined(self) -> bool:
         return (not self.fixed and self.spread_fraction <= UNDETERMINED_FRACTION
                 and self.blocks >= MIN_BLOCKS and self.objective_drop >= FLAT_DROP
-                and not self.at_bound)  # fmt: skip
+                and not self.scale_drop < FLAT_DROP and not self.at_bound)  # fmt: skip
 
     def reasons(self) -> list[str]:
         """Why it is not determined, apart from the bound (warned about on its own); none
@@ -183,6 +205,11 @@ class Determination:
         if self.blocks < MIN_BLOCKS:
             out.append(f"its floor is seen in only {self.blocks} of the stretches of the drive "
                        f"its spread is measured over (fewer than {MIN_BLOCKS})")  # fmt: skip
+        if self.scale_drop < FLAT_DROP:
+            out.append(f"the drive barely constrains its floor's translation scale: moving "
+                       f"both radii and the separation by {100 * self.scale_step:.2g} % "
+                       f"changes the objective by only {100 * self.scale_drop:.2g} % (less "
+                       f"than {100 * FLAT_DROP:g} %)")  # fmt: skip
         if not self.objective_drop >= FLAT_DROP:
             out.append(f"the objective falls by only {100 * self.objective_drop:.2g} % "
                        f"{100 * FLAT_STEP:g} % of its range either side (less than "
@@ -233,6 +260,21 @@ class _Tracked:
         return values
 
 
+@dataclass(eq=False)
+class _Candidate:
+    """The stages run with one objective: its settings, its objectives (tracked), restarts,
+    best point and spread."""
+
+    settings: CalibrationSettings
+    searched: _Tracked
+    refined: _Tracked | None
+    runs: list[Run] = field(default_factory=list)
+    x: np.ndarray | None = None
+    spread: np.ndarray | None = None  # set once its spread stage has ended
+    spread_traces: list[list[TracePoint]] = field(default_factory=list)
+    spread_parts: dict[str, np.ndarray] = field(default_factory=dict)  # jackknife, restarts
+
+
 class Calibrator:
     """Estimator-like: settings in the constructor, work in :meth:`fit`."""
 
@@ -249,7 +291,9 @@ class Calibrator:
     def prepare(self, session: Session) -> Problem:
         """The search stage's problem, with a warning per floor whose motion leaves
         parameters unobservable."""
-        problem = build_problem(session, self.config, self.settings)
+        config, offsets = self._time_offsets(session)
+        problem = build_problem(session, config, self.settings)
+        problem.time_offset_scans = tuple(offsets)
         space = problem.space
         motion = summarise_motion(problem.wheel_stamps, problem.dphi, problem.floor_of_interval,
                                   space.floors, space.wheel_params(space.midpoint))  # fmt: skip
@@ -263,14 +307,36 @@ class Calibrator:
                 )
         return problem
 
-    def _planned_evaluations(self, size: int) -> int:
-        """Evaluations planned over all stages for ``size`` searched parameters (a stage may
-        stop early)."""
-        s = self.settings
+    def _time_offsets(self, session: Session) -> tuple[RobotConfig, list[OffsetScan]]:
+        """The config the calibration runs with, and the look for the time offset of every
+        laser whose config gives none (``time_offset_scan`` > 0): a found offset's bounds
+        are added (:mod:`floorcal.calib.time_offsets`)."""
+        s, config = self.settings, self.config
+        lasers = [j for j in config.lasers if not config.time_offset_given(j)]
+        if s.time_offset_scan <= 0 or not lasers:
+            return config, []
+        width = s.time_offset_scan
+        with warnings.catch_warnings():  # the calibration's own problem warns once, below
+            warnings.simplefilter("ignore", CalibrationWarning)
+            probe = build_problem(session, config.with_time_offsets(
+                {j: (-width, width) for j in lasers}), s)  # fmt: skip
+        first = AUTO_OBJECTIVES[0] if s.objective == AUTO else s.objective
+        objective = objective_for(probe, replace(s, objective=first))
+        offsets = scan_offsets(objective, probe.space.nominal_point, probe.space.names, lasers,
+                               width)  # fmt: skip
+        found = {o.laser: o.bounds for o in offsets if o.bounds is not None}
+        return (config.with_time_offsets(found) if found else config), offsets
+
+    @staticmethod
+    def _planned_evaluations(s: CalibrationSettings, size: int, floors: int) -> int:
+        """Evaluations planned over all stages for ``size`` searched parameters on
+        ``floors`` floors (a stage may stop early)."""
         swarm = s.restarts * s.generations * s.swarm_size
         refinement = s.restarts * s.refine_evaluations
         spread = 2 * (s.spread_blocks - 1) * s.spread_evaluations if s.jackknife else 0
-        checks = 2 + 2 * size  # the result and the nominal point, then two probes each
+        # The result and the nominal point, two probes each parameter and each floor's
+        # scale, then the result and the nominal point by the other objective.
+        checks = 2 + 2 * size + 2 * floors + 2
         return swarm + refinement + spread + checks
 
     def fit(self, session: Session) -> CalibrationResult:
@@ -281,51 +347,76 @@ class Calibrator:
         vector the objective gets carries it at its value. With every parameter fixed
         there is nothing to calibrate: :class:`ConfigError`.
 
+        ``objective: auto`` runs the stages with each objective of :data:`AUTO_OBJECTIVES`
+        and keeps the result :meth:`_choose` prefers; ``restarts: 0`` runs as many as
+        :meth:`_restarts` gives for the log's size.
+
         Ctrl-C (KeyboardInterrupt) during the swarm, the refinement, the spread or the
         checks raises :class:`CalibrationInterrupted` with the result of the best
         parameters evaluated so far (:meth:`_interrupted`); before anything was evaluated
         it is the KeyboardInterrupt as it came.
         """
         start = time.perf_counter()
-        s = self.settings
         problem = self.prepare(session)
         space = problem.space
         if space.fixed.all():
             raise ConfigError(all_fixed_message(self.config.source, problem.source))
         free = space.free
-        tally = Tally(self.progress, s, self._planned_evaluations(free.size), start)
-        searched = _Tracked(objective_for(problem, s))
         refine_problem = problem.refinement()
-        refined = _Tracked(objective_for(refine_problem, s)) if s.refine_evaluations else None
+        s = replace(self.settings, restarts=self._restarts(refine_problem))
+        names = AUTO_OBJECTIVES if s.objective == AUTO else (s.objective,)
+        candidates = []
+        for name in names:
+            cs = replace(s, objective=name)
+            refined = _Tracked(objective_for(refine_problem, cs)) if s.refine_evaluations else None
+            candidates.append(_Candidate(cs, _Tracked(objective_for(problem, cs)), refined))
+        tally = Tally(self.progress, candidates[0].settings,
+                      len(candidates) * self._planned_evaluations(s, free.size,
+                                                                  len(space.floors)),
+                      start)  # fmt: skip
         tally.lap("prepare")
-        runs: list[Run] = []
-        x: np.ndarray | None = None
+        current = candidates[0]
+        chosen: _Candidate | None = None
         try:
-            for r in range(s.restarts):
-                self._run(free, searched, refined, r, tally, runs)
-            best = int(np.argmax([run.result.value for run in runs]))
-            restarts_x = np.array([free.from_unit(run.result.u) for run in runs])
-            x = restarts_x[best]
-            tally.stage = "spread"
-            spread_traces: list[list[TracePoint]] = []  # one per half-sample
-            spread = parameter_spread(refine_problem, runs, x, s, tally, traces=spread_traces)
-            spread = np.where(space.fixed, 0.0, spread)  # a fixed parameter's is 0 exactly
-            tally.lap("spread")
+            for current in candidates:
+                tally.settings = current.settings
+                for r in range(s.restarts):
+                    self._run(free, current.searched, current.refined, r, tally, current.runs,
+                              current.settings)  # fmt: skip
+                best = int(np.argmax([run.result.value for run in current.runs]))
+                current.x = free.from_unit(current.runs[best].result.u)
+                tally.stage = "spread"
+                spread = parameter_spread(refine_problem, current.runs, current.x,
+                                          current.settings, tally,
+                                          traces=current.spread_traces,
+                                          parts=current.spread_parts)  # fmt: skip
+                current.spread = np.where(space.fixed, 0.0, spread)  # a fixed one's is 0
+                tally.lap("spread")
+            chosen, choice = self._choose(space, candidates)
+            s, x, spread = chosen.settings, chosen.x, chosen.spread
+            tally.settings = s
             tally.stage = "checks"
             at_bound = space.at_bound(x)
-            final = refined if refined is not None else searched
+            final = chosen.refined if chosen.refined is not None else chosen.searched
             nominal = space.nominal_point
             values = final(np.stack([x, nominal]))
             tally.done += 2
             determination = self._determination(space, final, x, float(values[0]), spread,
                                                 {name for name, *_ in at_bound}, tally,
                                                 self._floor_blocks(refine_problem))  # fmt: skip
+            other = self._other_objective(refine_problem, s, candidates, chosen)
+            other_values = other(np.stack([x, nominal]))
+            tally.done += 2
         except KeyboardInterrupt:
-            result = self._interrupted(problem, searched, refined, runs, x, tally, start)
+            done = chosen or next((c for c in candidates if c.spread is not None), current)
+            result = self._interrupted(problem, done.searched, done.refined, done.runs,
+                                       done.x if done.spread is not None else None, tally,
+                                       start)  # fmt: skip
             if result is None:  # nothing evaluated yet: nothing to keep
                 raise
             raise CalibrationInterrupted(result) from None
         self._warn_at_bound(problem, at_bound)
+        self._warn_restarts(problem, space, chosen)
         # The last progress report counts the nominal point and the checks too.
         tally.report("checks", 0, 1, 1, float(values[0]), float(values[0]), tally.done)
         for name, d in determination.items():
@@ -333,15 +424,24 @@ class Calibrator:
                 problem.warn(f"{name} is not determined by the log: {' and '.join(d.reasons())}")
         tally.lap("checks")
 
-        report = self._report(problem, x, nominal, runs[best].trace, spread_traces)
+        best = int(np.argmax([run.result.value for run in chosen.runs]))
+        report = self._report(problem, x, nominal, chosen.runs[best].trace, chosen.spread_traces)
         tally.lap("report")
+        checks = {
+            "objective_choice": choice,
+            "other_objective": other_name(s.objective),
+            "other_objective_value": float(other_values[0]),
+            "nominal_other_objective_value": float(other_values[1]),
+        }
+        self._warn_below_nominal(problem, s.objective, float(values[0]), float(values[1]),
+                                 checks, report)  # fmt: skip
         return CalibrationResult(
             x=x,
             evaluations=tally.done,
             elapsed_s=time.perf_counter() - start,
             spread=spread,
-            restarts_x=restarts_x,
-            restarts_f=np.array([run.result.value for run in runs]),
+            restarts_x=np.array([free.from_unit(run.result.u) for run in chosen.runs]),
+            restarts_f=np.array([run.result.value for run in chosen.runs]),
             settings=s,
             warnings=list(problem.warnings),
             at_bound=[name for name, *_ in at_bound],
@@ -349,8 +449,117 @@ class Calibrator:
             nominal_objective_value=float(values[1]),
             determination=determination,
             seconds=dict(tally.seconds),
+            checks=checks,
             **report,
         )
+
+    def _restarts(self, problem: Problem) -> int:
+        """The settings' restarts, or with ``restarts: 0`` as many as cost about one restart
+        of a 350 s two-laser drive (:data:`RESTART_BEAMS` beams of the refinement), at
+        least 1 and at most :data:`MAX_AUTO_RESTARTS`."""
+        if self.settings.restarts > 0:
+            return self.settings.restarts
+        beams = max(1, len(problem.scans.ranges))
+        return int(np.clip(RESTART_BEAMS // beams, 1, MAX_AUTO_RESTARTS))
+
+    @staticmethod
+    def _choose(
+        space: ParameterSpace, candidates: list[_Candidate]
+    ) -> tuple[_Candidate, dict[str, Any]]:
+        """The candidate to report, and why (calibration.json's ``objective_choice``).
+
+        One candidate: the objective the settings name. Of several (``objective: auto``):
+        the one with fewer parameters at a bound of their search range (an optimum the
+        bounds cut off is one the objective is biased towards: the contraction of long
+        drives, docs/calibration.md), then the one whose estimates agree best over the
+        half-samples of the drive: the smaller geometric mean, over the searched
+        parameters, of the spread as a fraction of the search range."""
+        free = ~space.fixed
+        figures = {}
+        for c in candidates:
+            assert c.x is not None and c.spread is not None
+            relative = c.spread[free] / space.width[free]
+            figures[c.settings.objective] = {
+                "at_bound": [name for name, *_ in space.at_bound(c.x)],
+                "spread_fraction": float(np.exp(np.mean(np.log(np.maximum(relative, 1e-12))))),
+            }
+        if len(candidates) == 1:
+            name = candidates[0].settings.objective
+            return candidates[0], {"chosen": name, "by": "the settings", "candidates": figures,
+                                   "reason": f"{name}: the objective the settings name"}
+        ranked = sorted(candidates, key=lambda c: (len(figures[c.settings.objective]["at_bound"]),
+                                                   figures[c.settings.objective]["spread_fraction"]))
+        chosen, runner = ranked[0], ranked[1]
+        a, b = (figures[c.settings.objective] for c in (chosen, runner))
+        name, other = chosen.settings.objective, runner.settings.objective
+        if len(a["at_bound"]) < len(b["at_bound"]):
+            why = (f"{other}'s result has {', '.join(b['at_bound'])} at a bound of its search "
+                   f"range, {name}'s " + (", ".join(a["at_bound"]) or "none"))
+        else:
+            why = (f"its estimates agree more closely over half-samples of the drive: spread "
+                   f"{100 * a['spread_fraction']:.2g} % of the search ranges (geometric mean) "
+                   f"against {100 * b['spread_fraction']:.2g} % with {other}")
+        return chosen, {"chosen": name, "by": "measurement", "candidates": figures,
+                        "reason": f"{name}: {why}"}
+
+    @staticmethod
+    def _other_objective(
+        problem: Problem, s: CalibrationSettings, candidates: list[_Candidate],
+        chosen: _Candidate,
+    ) -> Objective:  # fmt: skip
+        """The objective the result is checked with too (:func:`other_name`), on the
+        refinement's scans: a candidate's when it ran, else made."""
+        name = other_name(s.objective)
+        for c in candidates:
+            if c is not chosen and c.settings.objective == name:
+                return c.refined if c.refined is not None else c.searched
+        return objective_for(problem, replace(s, objective=name))
+
+    @staticmethod
+    def _warn_restarts(problem: Problem, space: ParameterSpace, chosen: _Candidate) -> None:
+        """Warn when the restarts ended on different peaks: two of them further apart in a
+        parameter than :data:`PEAK_SPREADS` times the spread the drive's stretches give
+        (the reported spread holds their span then, :func:`parameter_spread`)."""
+        if len(chosen.runs) < 2 or chosen.spread is None:
+            return
+        free = space.free
+        ends = np.array([free.from_unit(run.result.u) for run in chosen.runs])
+        apart = np.ptp(ends, axis=0)
+        drive = chosen.spread_parts.get("jackknife")
+        if drive is None:  # no jackknife: the restarts are the spread
+            return
+        ratio = np.where(space.fixed, 0.0, apart / np.maximum(drive, 1e-300))
+        k = int(np.argmax(ratio))
+        if ratio[k] <= PEAK_SPREADS:
+            return
+        values = [run.result.value for run in chosen.runs]
+        problem.warn(
+            f"the {chosen.settings.objective} of this log has more than one peak: its "
+            f"{len(ends)} restarts ended up to {apart[k]:.3g} apart in {space.names[k]} "
+            f"({ratio[k]:.1f} times the {drive[k]:.2g} the drive's stretches give), with "
+            f"objective values {', '.join(f'{v:.6g}' for v in values)}; the best is kept and "
+            "the restarts' span is part of the reported spread"
+        )
+
+    @staticmethod
+    def _warn_below_nominal(
+        problem: Problem, objective: str, value: float, nominal_value: float,
+        checks: dict[str, Any], report: dict[str, Any],
+    ) -> None:  # fmt: skip
+        """Warn when the result's map scores below the nominal parameters' by the optimised
+        objective, by I(m) of the reported map, or by the other objective."""
+        scores = [(objective, value, nominal_value),
+                  ("I(m)", report["map_information"], report["nominal_map_information"]),
+                  (checks["other_objective"], checks["other_objective_value"],
+                   checks["nominal_other_objective_value"])]  # fmt: skip
+        for name, at_result, at_nominal in scores:
+            if at_result < at_nominal:
+                problem.warn(
+                    f"the calibrated map scores below the nominal parameters' by {name}: "
+                    f"{at_result:.6g} against {at_nominal:.6g}; the result may be on a wrong "
+                    "peak or biased: look at map.png and compare with the nominal's "
+                    "(floorcal evaluate)"
+                )
 
     @staticmethod
     def _warn_at_bound(problem: Problem, at_bound: list[tuple[str, float, str, float]]) -> None:
@@ -480,9 +689,27 @@ class Calibrator:
                 p = x.copy()
                 p[i] = np.clip(x[i] + sign * FLAT_STEP * width[i], space.lower[i], space.upper[i])
                 probes.append(p)
-        falls = value - np.asarray(objective(np.array(probes))).reshape(len(free), 2).max(axis=1)
+        # Each floor's translation scale: both radii times k, the separation too (l / k),
+        # k = 1 +- FLAT_STEP of the radii's range: the same turns, k times the travel.
+        radius = [WHEEL_KEYS.index(k) for k in ("left_radius", "right_radius")]
+        inverse = WHEEL_KEYS.index("inv_separation")
+        scaled = []
+        steps = []
+        for f in range(len(space.floors)):
+            at = f * len(WHEEL_KEYS)
+            rows = [at + r for r in radius]
+            step = float(FLAT_STEP * np.mean(width[rows]) / np.mean(x[rows]))
+            steps.append(step)
+            for k in (1.0 - step, 1.0 + step):
+                p = x.copy()
+                p[rows] *= k
+                p[at + inverse] /= k
+                scaled.append(np.clip(p, space.lower, space.upper))
+        values = np.asarray(objective(np.array(probes + scaled))).reshape(-1, 2).max(axis=1)
+        falls = value - values[:len(free)]
+        scale_falls = value - values[len(free):]
         fall = dict(zip(free.tolist(), falls, strict=True))
-        tally.done += len(probes)
+        tally.done += len(probes) + len(scaled)
         scale = abs(value) if value else 1.0
         out = {}
         for i, name in enumerate(space.names):
@@ -491,17 +718,22 @@ class Calibrator:
                 continue
             floor = i // len(WHEEL_KEYS) if i < space.wheel_slice.stop else None
             blocks = int(floor_blocks[floor]) if floor is not None else MIN_BLOCKS
-            out[name] = Determination(float(spread[i] / width[i]), float(fall[i] / scale),
-                                      name in at_bound, blocks)  # fmt: skip
+            wheel_key = WHEEL_KEYS[i % len(WHEEL_KEYS)] if floor is not None else ""
+            on_scale = floor is not None and wheel_key != "inv_separation"
+            out[name] = Determination(
+                float(spread[i] / width[i]), float(fall[i] / scale), name in at_bound, blocks,
+                scale_drop=float(scale_falls[floor] / scale) if on_scale else math.nan,
+                scale_step=steps[floor] if on_scale else math.nan,
+            )
         return out
 
+    @staticmethod
     def _run(
-        self, space: FreeSpace, searched: Objective, refined: Objective | None,
-        restart: int, tally: Tally, runs: list[Run],
+        space: FreeSpace, searched: Objective, refined: Objective | None,
+        restart: int, tally: Tally, runs: list[Run], s: CalibrationSettings,
     ) -> None:  # fmt: skip
         """One restart, appended to ``runs`` once its swarm has ended: the swarm's search
         of ``searched``, then (with ``refined``) the refinement from its best."""
-        s = self.settings
         result, personal_bests = swarm_search(space, searched, s, restart, tally)
         tally.lap("swarm")
         run = Run(result, personal_bests)

@@ -40,6 +40,10 @@ from floorcal.calib.stage import Run, StageResult, Tally, TracePoint
 # some of them where they started.
 SPREAD_SIGMA = 0.25
 
+PEAK_SPREADS = 2.0
+"""Restarts further apart in a parameter than this many jackknife spreads ended on different
+peaks of the objective: the restarts' span, not their standard deviation, joins the spread."""
+
 Refine = Callable[..., StageResult]
 """What runs a half-sample's refinement: :func:`floorcal.calib.refine.refine`'s signature."""
 
@@ -52,6 +56,7 @@ def parameter_spread(
     tally: Tally | None = None,
     refine: Refine = cma_refine,
     traces: list[list[TracePoint]] | None = None,
+    parts: dict[str, np.ndarray] | None = None,
 ) -> np.ndarray:
     """The spread of every parameter of the result ``x`` (the best of ``runs``), in the
     parameters' units.
@@ -67,18 +72,25 @@ def parameter_spread(
     lands is part of the uncertainty). Without the jackknife: the restarts' standard
     deviation; with one swarm alone, the standard deviation of its personal bests.
     The half-samples' refinements are reported to ``tally`` as stage "spread", and
-    their traces (one list per half-sample, in order) appended to ``traces`` if given.
+    their traces (one list per half-sample, in order) appended to ``traces`` if given;
+    ``parts``, if given, gets the jackknife's and the restarts' terms.
     """
     tally = Tally() if tally is None else tally
     s = settings
     space = problem.space.free  # the runs' points are of its cube; fixed parameters: spread 0
     results = np.array([space.from_unit(run.result.u) for run in runs])
-    between = results.std(axis=0, ddof=1) if s.restarts > 1 else np.zeros(problem.space.size)
+    between = results.std(axis=0, ddof=1) if len(runs) > 1 else np.zeros(problem.space.size)
     if s.jackknife:
         best = runs[int(np.argmax([run.result.value for run in runs]))].refinement
         shape = best.shape if best is not None else None
         jackknife = _block_spread(problem, space.to_unit(x), s, tally, refine, shape,
                                   [] if traces is None else traces)
+        # Restarts on different peaks (further apart than PEAK_SPREADS jackknife spreads):
+        # which of them is highest is not a normal draw, so their whole span counts.
+        span = np.ptp(results, axis=0) if len(runs) > 1 else between
+        between = np.where(span > PEAK_SPREADS * jackknife, span, between)
+        if parts is not None:
+            parts.update(jackknife=jackknife, restarts=between)
         return np.sqrt(jackknife**2 + between**2)
     if s.restarts > 1:
         return between

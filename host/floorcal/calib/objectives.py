@@ -59,6 +59,17 @@ OBJECTIVES: Mapping[str, ObjectiveKind] = {
 }  # fmt: skip
 
 
+AUTO = "auto"
+"""The ``objective:`` that chooses by measurement among :data:`AUTO_OBJECTIVES`."""
+AUTO_OBJECTIVES = ("crispness", "thinness")
+
+
+def other_name(name: str) -> str:
+    """The objective a result of ``name`` is checked with too: thinness for crispness (it
+    sees the contraction crispness and I(m) reward), else crispness."""
+    return "thinness" if name != "thinness" else "crispness"
+
+
 def objective_for(problem: Problem, settings: CalibrationSettings) -> Objective:
     """The objective ``settings`` optimises (``objective``, on ``threads`` threads), of
     ``problem``'s scans."""

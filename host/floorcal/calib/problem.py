@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -26,6 +27,9 @@ from floorcal.log.session import FLOORLESS_REGION, LaserScans, Session, SessionE
 from floorcal.robot.calibration import LASER_KEYS, WHEEL_KEYS
 from floorcal.robot.integrator import body_increments, integrate
 from floorcal.robot.kinematics import interval_floors
+
+if TYPE_CHECKING:
+    from floorcal.calib.time_offsets import OffsetScan
 
 DEFAULT_FLOOR = FLOORLESS_REGION  # a log without /floor/class is one region (docs/method.md)
 MIN_SCANS = 5  # fewer scan times than this cannot constrain 3 + 3 parameters
@@ -235,6 +239,9 @@ class Problem:
     warnings: list[str]  # shared by the problem and its subsets
     source: str  # the log, in messages
     laser_rows: tuple[_LaserRows, ...] = field(repr=False)
+    # What the look for each laser's time offset before the search found (the bounds of
+    # a found one are in the space); empty when it did not run.
+    time_offset_scans: tuple[OffsetScan, ...] = ()
 
     def warn(self, text: str) -> None:
         """Note ``text`` in :attr:`warnings` and issue it as a :class:`CalibrationWarning`."""

@@ -150,6 +150,8 @@ def calibration_json(
         "interrupted_stage": result.interrupted_stage or None,
         "determination": {name: dataclasses.asdict(d) for name, d in result.determination.items()},
         "objective_value": result.objective_value,
+        "time_offset_scan": {o.laser: o.as_dict() for o in result.time_offset_scans},
+        "checks": dict(result.checks),
         "map": report_map_description(result),
         NOMINAL: nominal_section(
             result.nominal,

@@ -192,6 +192,10 @@ def result_lines(result: CalibrationResult) -> list[str]:
         lines.append(f"{result.settings.objective} (the optimised objective): nominal "
                      f"{result.nominal_objective_value:.6g}, calibrated "
                      f"{result.objective_value:.6g}")  # fmt: skip
+    choice = result.checks.get("objective_choice", {})
+    if choice.get("by") == "measurement":
+        lines.append(f"objective chosen: {choice['reason']}")
+    lines += [scan.describe() for scan in result.time_offset_scans]
     if result.undetermined:
         lines.append(f"not determined by this log: {', '.join(result.undetermined)}")
     lines.append(f"{result.evaluations} evaluations over all stages, {result.elapsed_s:.1f} s")

@@ -1,10 +1,12 @@
 """Hokuyo URG-04LX model: exact ray casting from each laser's own origin.
 
 Each scan is a snapshot: all beams are cast from the laser pose at the scan's
-``header.stamp`` (the real sensor sweeps for ~0.1 s; at < 0.1 m/s that would
+measurement time (the real sensor sweeps for ~0.1 s; at < 0.1 m/s that would
 smear a scan by < 1 cm, which this model deliberately leaves out so scans are
-exactly consistent with the pose at their stamp). The robot's own body does not
-occlude the beams.
+exactly consistent with the pose at one instant). A laser's ``latency`` is how
+much later than that instant its ``header.stamp`` is (a driver stamps a scan
+when it arrives); with the default 0 the scan is exactly consistent with the
+pose at its stamp. The robot's own body does not occlude the beams.
 """
 
 from __future__ import annotations
@@ -28,16 +30,22 @@ _CHUNK_ELEMENTS = 1_500_000
 
 @dataclass(frozen=True)
 class LaserMount:
-    """A laser's name (= LaserScan frame_id) and pose in the robot frame."""
+    """A laser's name (= LaserScan frame_id), pose in the robot frame and timing."""
 
     name: str
     x: float  # m
     y: float  # m
     yaw: float  # rad
-    time_offset: float = 0.0  # s, first scan's stamp after session start
+    time_offset: float = 0.0  # s, first scan's measurement after session start
+    latency: float = 0.0  # s, each scan is stamped this long after it was measured
 
     def as_dict(self) -> dict[str, float]:
-        return {"x": self.x, "y": self.y, "yaw": self.yaw}
+        """The true pose in calibration.json's shape; with a latency, its ``time_offset``
+        (scans measured ``time_offset`` after their stamps, so -latency)."""
+        out = {"x": self.x, "y": self.y, "yaw": self.yaw}
+        if self.latency > 0:
+            out["time_offset"] = -self.latency
+        return out
 
 
 @dataclass(frozen=True)
@@ -142,7 +150,8 @@ def _cast_chunk(
 def scan_stamps(
     model: UrgModel, time_offset: float, duration: float, rng: np.random.Generator
 ) -> np.ndarray:
-    """Scan times in s from session start: offset + k period (+ jitter), within duration."""
+    """Scan measurement times in s from session start: offset + k period (+ jitter),
+    within duration."""
     count = int(np.floor((duration - time_offset) / model.scan_period + 1e-9)) + 1
     times = time_offset + model.scan_period * np.arange(max(count, 0))
     if model.stamp_jitter_s > 0:
@@ -169,8 +178,9 @@ def simulate_laser(
     epoch: float,
     rng: np.random.Generator,
 ) -> LaserScans:
-    """All scans of one laser over the session."""
-    times = scan_stamps(model, mount.time_offset, duration, rng)
+    """All scans of one laser over the session, stamped ``mount.latency`` after they
+    were measured."""
+    times = scan_stamps(model, mount.time_offset, duration, rng)  # measurement times
     x, y, yaw = path.pose_at(times)
     c, s = np.cos(yaw), np.sin(yaw)
     origins = np.stack([x + c * mount.x - s * mount.y, y + s * mount.x + c * mount.y], axis=1)
@@ -191,14 +201,20 @@ def simulate_laser(
     dropped = rng.uniform(size=measured.shape) < drop_probability
     measured[dropped & np.isfinite(measured)] = np.nan
 
+    # Every random draw above is made for all measured scans, so the kept ones do not
+    # depend on the latency. A scan stamped after the session's end is dropped: the
+    # recording stops at ``duration`` (the wheels' last sample), so it would not be
+    # in the log, and a stamp beyond the wheel data could not be matched to odometry.
+    stamps = times + mount.latency
+    kept = stamps <= duration
     return LaserScans(
         frame_id=mount.name,
-        stamps=epoch + times,
-        ranges=measured.astype(np.float32),
+        stamps=epoch + stamps[kept],
+        ranges=measured[kept].astype(np.float32),
         angle_min=model.angle_min,
         angle_increment=URG_STEP,
         range_min=model.range_min,
         range_max=model.range_max,
         scan_time=model.scan_period,
-        time_increment=0.0,  # snapshot model: all beams at the stamp
+        time_increment=0.0,  # snapshot model: all beams at one instant
     )

@@ -167,6 +167,10 @@ class SimConfig:
                 0 <= mount.time_offset < self.laser_model.scan_period,
                 f"lasers.{mount.name}.time_offset must be in [0, scan_period)",
             )
+            _check(
+                math.isfinite(mount.latency) and 0 <= mount.latency < 1.0,
+                f"lasers.{mount.name}.latency must be in [0, 1) s, got {mount.latency:g}",
+            )
         lm = self.laser_model
         _check(lm.beam_count >= 1, "laser_model.beam_count must be >= 1")
         _check(0 <= lm.range_min < lm.range_max, "laser_model needs 0 <= range_min < range_max")

@@ -18,6 +18,7 @@ the floor's (Rl, Rr, l) reproduce the path exactly through
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import ClassVar, Literal
 
@@ -128,18 +129,54 @@ def primitive_points(
     return np.stack([xs, ys], axis=1), (float(xs[-1]), float(ys[-1]), float(th_end))
 
 
+@dataclass(frozen=True)
+class _Pacing:
+    """How the planner picks its targets and how long it pursues one."""
+
+    other_floor: bool  # a new target is always on a floor other than the robot's
+    reach_weight: float  # a target is the candidate of most new ground - this x its distance
+    metres_per_step: float | None  # steps per target: 6, or 1 per this many m of its distance
+    min_seconds: float  # a floor with less than this of a kind urgently needs it
+
+
+# Two pacings, chosen by the world's size. ROOM_PACING, for a world whose bounding
+# box has a diagonal up to LONG_WORLD (every built-in world but the corridor, whose
+# drives it leaves as they always were): each target is on another floor, new ground
+# close by, given up after six primitives. In a long world that keeps the robot in
+# the middle: targets fall just across a boundary, the robot turns back as soon as it
+# is over it, and a far target is given up halfway. LONG_PACING: a target may be on
+# the robot's own floor (if that is the least driven), new ground counts more than
+# closeness, the robot gets one primitive per 0.5 m of the target's distance, and a
+# floor needs 20 s (not 6) of each kind, so the drive runs the world's length with
+# all three kinds on every floor.
+LONG_WORLD = 9.0  # m
+ROOM_PACING = _Pacing(other_floor=True, reach_weight=0.8, metres_per_step=None, min_seconds=6.0)
+LONG_PACING = _Pacing(other_floor=False, reach_weight=0.2, metres_per_step=0.5, min_seconds=20.0)
+
+
 class _Planner:
     """Greedy sampling planner: at each step score random feasible primitives."""
 
     # Shares of moving time per region the planner aims for, per kind.
     TARGET_SHARE: ClassVar[dict[str, float]] = {"straight": 0.35, "arc": 0.35, "spin": 0.2}
-    MIN_SECONDS: ClassVar[float] = 6.0  # a region with less than this of a kind urgently needs it
+    STEPS_PER_TARGET: ClassVar[int] = 6  # primitives to reach a target before another is picked
 
     def __init__(self, world: World, config: TrajectoryConfig, rng: np.random.Generator) -> None:
         self.world = world
         self.config = config
         self.rng = rng
         self.usage = np.zeros((len(world.labels), len(KINDS)))  # s per label and kind
+        xmin, ymin, xmax, ymax = world.bounds
+        long_world = float(np.hypot(xmax - xmin, ymax - ymin)) > LONG_WORLD
+        self.pacing = LONG_PACING if long_world else ROOM_PACING
+
+    def steps_for(self, pose: tuple[float, float, float], target: np.ndarray) -> int:
+        """How many primitives the robot may spend on reaching ``target`` from ``pose``."""
+        per_step = self.pacing.metres_per_step
+        if per_step is None:
+            return self.STEPS_PER_TARGET
+        distance = float(np.hypot(target[0] - pose[0], target[1] - pose[1]))
+        return max(self.STEPS_PER_TARGET, math.ceil(distance / per_step))
 
     def free_points(self, label: int | None, extra: float, count: int) -> np.ndarray:
         """Up to ``count`` random points with clearance (on floor ``label`` if given)."""
@@ -158,9 +195,9 @@ class _Planner:
         )
 
     def next_target(self, current_label: int, visited: np.ndarray) -> np.ndarray:
-        """A point on the least-driven other floor, far from where the robot has been."""
+        """A point on the least-driven (other) floor, far from where the robot has been."""
         dwell = self.usage.sum(axis=1)
-        if len(dwell) > 1:
+        if len(dwell) > 1 and self.pacing.other_floor:
             dwell[current_label] = np.inf  # always head for another floor
         label = int(np.argmin(dwell))
         options = self.free_points(label, extra=0.1, count=32)
@@ -169,7 +206,8 @@ class _Planner:
         ).min(axis=1)
         here = visited[-1]
         reach = np.hypot(options[:, 0] - here[0], options[:, 1] - here[1])
-        return options[int(np.argmax(gaps - 0.8 * reach))]  # new ground, not too far
+        score = gaps - self.pacing.reach_weight * reach
+        return options[int(np.argmax(score))]  # new ground, not too far
 
     def candidates(
         self, pose: tuple[float, float, float], target: np.ndarray, last: Kind | None
@@ -236,7 +274,7 @@ class _Planner:
         share = done / max(self.usage[label].sum(), 1e-9)
         target = self.TARGET_SHARE[kind]
         bonus = 0.8 * max(0.0, target - share) / target
-        if done < self.MIN_SECONDS:
+        if done < self.pacing.min_seconds:
             bonus += 1.0
         return bonus
 
@@ -250,7 +288,7 @@ class _Planner:
         label = int(self.world.label_index_at(np.array(pose[:2]))[()])
         visited = [np.array([pose[:2]])]
         target = self.next_target(label, visited[0])
-        steps_on_target = 0
+        steps_on_target, target_steps = 0, self.steps_for(pose, target)
         last: Kind | None = None
         while elapsed < duration:
             best: tuple[float, Primitive, np.ndarray, tuple[float, float, float]] | None = None
@@ -289,9 +327,10 @@ class _Planner:
             visited.append(np.array([pose[:2]]))
             steps_on_target += 1
             label = int(labels[-1])
-            if np.hypot(target[0] - pose[0], target[1] - pose[1]) < 0.5 or steps_on_target > 6:
+            reached = np.hypot(target[0] - pose[0], target[1] - pose[1]) < 0.5
+            if reached or steps_on_target > target_steps:
                 target = self.next_target(label, np.concatenate(visited))
-                steps_on_target = 0
+                steps_on_target, target_steps = 0, self.steps_for(pose, target)
         return Plan(start=start, start_pause=cfg.start_pause, primitives=tuple(primitives))
 
 
