@@ -120,7 +120,7 @@ def test_the_listed_default_departures_are_the_real_ones() -> None:
         assert yaml.safe_load(value) == getattr(PRESETS["default"], name)
     words = ["zero", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten",
              "eleven", "twelve", "thirteen", "fourteen", "fifteen", "sixteen",
-             "seventeen"]  # fmt: skip
+             "seventeen", "eighteen"]  # fmt: skip
     assert words.index(listed.group(1)) == len(differ)
 
 

@@ -129,6 +129,9 @@ class CalibrationSettings:
     asynchronous: bool = True  # SPSO-2011 as the reference (particles move one by one)
     restarts: int = 1  # independent swarms (their spread joins the reported uncertainty); 0: auto
     refine_evaluations: int = 0  # CMA-ES evaluations after the swarm; 0 = none (paper)
+    # generations and refine_evaluations are for this many searched parameters, (D / N)^2
+    # times as many for D > N (CalibrationSettings.for_parameters); 0: as given (paper)
+    budget_parameters: int = 0
     refine_scan_step: int = 10  # scans of the refinement stage: every n-th
     search_scans: int = 0  # at least this many scans per laser in the search (0: scan_step)
     refine_scans: int = 0  # at least this many per laser in the refinement (0: its step)
@@ -146,6 +149,19 @@ class CalibrationSettings:
     time_offset_scan: float = 0.0
     seed: int = 0
     threads: int = 0  # 0: all cores
+
+    def for_parameters(self, parameters: int) -> CalibrationSettings:
+        """These settings for ``parameters`` searched parameters: with ``budget_parameters``
+        N > 0, the swarm's ``generations`` and ``refine_evaluations`` are for up to N and
+        (D / N)^2 times as many beyond (the swarm and CMA-ES learn a D-dimensional peak:
+        on a three-floor corridor drive's 17 parameters the budgets of 12 stopped in
+        another basin, 0.3 % off in the radii; docs/calibration.md)."""
+        n = self.budget_parameters
+        if n <= 0 or parameters <= n:
+            return self
+        scale = (parameters / n) ** 2
+        return replace(self, generations=int(round(self.generations * scale)),
+                       refine_evaluations=int(round(self.refine_evaluations * scale)))
 
     @property
     def jackknife(self) -> bool:
@@ -195,6 +211,8 @@ class CalibrationSettings:
         for key in ("search_max_scans", "refine_max_scans"):
             if getattr(self, key) < 0:
                 raise bad(key, "must be 0 (no maximum) or more")
+        if self.budget_parameters < 0:
+            raise bad("budget_parameters", "must be 0 (budgets as given) or more")
         if self.refine_evaluations < 0 or self.spread_evaluations < 0 or self.scan_offset < 0:
             raise bad("refine_evaluations", "and spread_evaluations, scan_offset must be >= 0")
         if not (math.isfinite(self.window_turn) and self.window_turn >= 0):
@@ -230,6 +248,7 @@ PRESETS: dict[str, CalibrationSettings] = {
         beam_step=2,
         asynchronous=False,
         refine_evaluations=3000,
+        budget_parameters=12,
         refine_scan_step=10,
         refine_sigma=0.02,
         spread_evaluations=150,

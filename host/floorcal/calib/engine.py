@@ -46,7 +46,7 @@ from floorcal.calib.problem import (
     build_problem,
     scan_step_for,
 )
-from floorcal.calib.refine import refine
+from floorcal.calib.refine import refine_in_legs
 from floorcal.calib.search import swarm_search
 from floorcal.calib.stage import Progress, Run, Tally, TracePoint
 from floorcal.calib.time_offsets import OffsetScan, scan_offsets
@@ -363,7 +363,8 @@ class Calibrator:
             raise ConfigError(all_fixed_message(self.config.source, problem.source))
         free = space.free
         refine_problem = problem.refinement()
-        s = replace(self.settings, restarts=self._restarts(refine_problem))
+        s = replace(self.settings.for_parameters(free.size),
+                    restarts=self._restarts(refine_problem))
         names = AUTO_OBJECTIVES if s.objective == AUTO else (s.objective,)
         candidates = []
         for name in names:
@@ -739,9 +740,9 @@ class Calibrator:
         run = Run(result, personal_bests)
         runs.append(run)
         if refined is not None:
-            run.refinement = refine(space, refined, result.u, s.refine_evaluations,
-                                    s.seed + restart, s.refine_sigma, restart=restart,
-                                    tally=tally)  # fmt: skip
+            run.refinement = refine_in_legs(space, refined, result.u, s.refine_evaluations,
+                                            s.seed + restart, s.refine_sigma, restart=restart,
+                                            tally=tally)  # fmt: skip
             tally.lap("refine")
 
     @staticmethod

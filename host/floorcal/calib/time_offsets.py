@@ -29,12 +29,13 @@ if TYPE_CHECKING:
 
 COARSE_STEP = 0.010  # s: a tenth of a 10 Hz laser's scan period
 FINE_STEP = 0.001  # s, around the coarse peak
-# Measured (docs/calibration.md, "Laser time offsets"): on simulated closed-room drives
-# whose stamps are exact, the peak at the nominal parameters lies within 20 ms of the
-# stamps and gains at most 0.4 % (the nominal wheels' errors move it); offsets of 25 ms
-# and more gain over 1 %, the real rover's -0.155 s 5-30 %. Both limits must be passed.
+# Measured (docs/calibration.md, "What the default does on its own"): on simulated
+# closed-room drives whose stamps are exact, the peak at the nominal parameters lies
+# within 15 ms of the stamps (the nominal wheels' errors move it) and gains up to 0.26 %;
+# a corridor laser 30 ms late peaks at -38 ms and gains 0.65 %, the real rover's
+# -0.155 s gains 5-8 %. Both limits must be passed: a peak on a flat curve is no offset.
 FOUND_OFFSET = 0.020  # s
-FOUND_GAIN = 0.005  # relative rise of the objective over the stamps as they are
+FOUND_GAIN = 0.001  # relative rise of the objective over the stamps as they are
 SEARCH_HALF_WIDTH = 0.05  # s either side of the peak: the nominal wheels move it this little
 
 
@@ -78,10 +79,13 @@ def scan_offsets(
     objective: Objective, nominal: np.ndarray, names: Sequence[str], lasers: Sequence[str],
     half_width: float,
 ) -> list[OffsetScan]:  # fmt: skip
-    """Scan ``objective`` along the time offset of every laser of ``lasers``, one at a time,
-    from the vector ``nominal`` (its time offsets 0); ``names`` are the vector's parameter
-    names (LASER.time_offset among them, with bounds of at least +-``half_width``)."""
+    """Scan ``objective`` along the time offset of every laser of ``lasers``, one at a time
+    in their order, from the vector ``nominal`` (its time offsets 0) with the offsets found
+    so far at their peaks (one laser's offset blurs the map the next is scanned on);
+    ``names`` are the vector's parameter names (LASER.time_offset among them, with bounds
+    of at least +-``half_width``)."""
     out = []
+    nominal = np.array(nominal, dtype=np.float64)
     coarse = np.arange(-half_width, half_width + 0.5 * COARSE_STEP, COARSE_STEP)
     for laser in lasers:
         k = list(names).index(f"{laser}.{TIME_OFFSET}")
@@ -99,5 +103,8 @@ def scan_offsets(
         at_zero = at_fine[-1]
         peak = int(np.nanargmax(at_fine[:-1]))
         gain = (at_fine[peak] - at_zero) / abs(at_zero) if at_zero else 0.0
-        out.append(OffsetScan(laser, float(fine[peak]), float(gain), half_width))
+        scan = OffsetScan(laser, float(fine[peak]), float(gain), half_width)
+        if scan.found:
+            nominal[k] = scan.peak
+        out.append(scan)
     return out
