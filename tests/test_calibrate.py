@@ -308,10 +308,11 @@ def test_refinement_is_seeded_and_leaves_numpy_global_state_alone(drive: Session
     assert np.array_equal(first.x, again.x) and np.array_equal(first.spread, again.spread)
     assert first.history == again.history
     assert not np.array_equal(first.x, other.x)
-    # Progress reports every stage in order for each objective the default tries (named
+    # Progress reports every stage in order for each objective the default runs (named
     # in every report), each stage with its own 1-based count, then the checks.
     objectives = list(dict.fromkeys(p.objective for p in seen))
-    assert objectives == ["crispness", "thinness"] and seen[-1].stage == "checks"
+    ran = list(first.checks["objective_choice"]["candidates"])  # thinness only if needed
+    assert objectives == ran and ran[0] == "crispness" and seen[-1].stage == "checks"
     for name in objectives:
         stages = [p.stage for p in seen if p.objective == name and p.stage != "checks"]
         assert stages == sorted(stages, key=["swarm", "refine", "spread"].index), name

@@ -132,9 +132,16 @@ def test_auto_runs_both_objectives_and_says_which_it_kept(exact: Session) -> Non
         warnings.simplefilter("ignore", CalibrationWarning)
         result = Calibrator(config, settings).fit(exact)
     choice = result.checks["objective_choice"]
-    assert choice["by"] == "measurement" and set(choice["candidates"]) == set(AUTO_OBJECTIVES)
+    assert choice["by"] == "measurement" and "crispness" in choice["candidates"]
     assert result.settings.objective == choice["chosen"] in AUTO_OBJECTIVES
     assert choice["reason"].startswith(f"{choice['chosen']}: ")
+    # Thinness runs only when crispness's result shows the contraction's mark.
+    trigger = choice["trigger"]
+    assert trigger["needed"] == ("thinness" in choice["candidates"])
+    assert trigger["needed"] == (bool(trigger["at_bound"])
+                                 or trigger["at_result"] < trigger["at_nominal"])  # fmt: skip
+    if not trigger["needed"]:
+        assert "thinness was not run" in choice["reason"]
     other = result.checks["other_objective"]
     assert other != result.settings.objective
     assert math.isfinite(result.checks["other_objective_value"])
@@ -167,14 +174,45 @@ def test_the_choice_prefers_no_bound_then_the_smaller_spread(exact: Session) -> 
     at_bound[0] = space.lower[0]
     # The smaller spread wins when neither is at a bound...
     chosen, choice = Calibrator._choose(space, [_candidate(problem, "crispness", middle, wide),
-                                                _candidate(problem, "thinness", middle, narrow)])
+                                                _candidate(problem, "thinness", middle, narrow)],
+                                        {"needed": True})  # fmt: skip
     assert chosen.settings.objective == "thinness" and "agree more closely" in choice["reason"]
     # ...and no parameter at a bound wins over a smaller spread.
     chosen, choice = Calibrator._choose(space, [_candidate(problem, "crispness", middle, wide),
                                                 _candidate(problem, "thinness", at_bound,
-                                                           narrow)])  # fmt: skip
+                                                           narrow)], {"needed": True})  # fmt: skip
     assert chosen.settings.objective == "crispness"
     assert space.names[0] in choice["reason"] and "at a bound" in choice["reason"]
+
+
+def test_thinness_runs_when_crispness_ends_at_a_bound_or_below_the_nominal(
+    exact: Session,
+) -> None:
+    problem = prepared(exact)
+    space = problem.space
+    settings = replace(problem.settings, objective="thinness")
+    thinness = _Candidate(settings, None, _FixedObjective([2.0, 1.0]))  # type: ignore[arg-type]
+    inside = _candidate(problem, "crispness", space.midpoint, 0.01 * space.width)
+    assert not Calibrator._alternative_needed(space, inside, thinness)["needed"]
+    at_bound = space.midpoint.copy()
+    at_bound[3] = space.upper[3]
+    edge = _candidate(problem, "crispness", at_bound, 0.01 * space.width)
+    trigger = Calibrator._alternative_needed(space, edge, thinness)
+    assert trigger["needed"] and trigger["at_bound"] == [space.names[3]]
+    below = _Candidate(settings, None, _FixedObjective([1.0, 2.0]))  # type: ignore[arg-type]
+    trigger = Calibrator._alternative_needed(space, inside, below)
+    assert trigger["needed"] and trigger["at_result"] < trigger["at_nominal"]
+
+
+class _FixedObjective:
+    """The values (at the result, at the nominal) an objective returns for two rows."""
+
+    def __init__(self, values: list[float]) -> None:
+        self.values = values
+
+    def __call__(self, xs: np.ndarray) -> np.ndarray:
+        assert len(xs) == 2
+        return np.array(self.values)
 
 
 # ---------------------------------------------------------------- restarts and warnings

@@ -129,7 +129,7 @@ class CalibrationSettings:
     asynchronous: bool = True  # SPSO-2011 as the reference (particles move one by one)
     restarts: int = 1  # independent swarms (their spread joins the reported uncertainty); 0: auto
     refine_evaluations: int = 0  # CMA-ES evaluations after the swarm; 0 = none (paper)
-    # generations and refine_evaluations are for this many searched parameters, (D / N)^2
+    # generations, refine_ and spread_evaluations are for this many searched parameters, (D / N)^2
     # times as many for D > N (CalibrationSettings.for_parameters); 0: as given (paper)
     budget_parameters: int = 0
     refine_scan_step: int = 10  # scans of the refinement stage: every n-th
@@ -152,16 +152,18 @@ class CalibrationSettings:
 
     def for_parameters(self, parameters: int) -> CalibrationSettings:
         """These settings for ``parameters`` searched parameters: with ``budget_parameters``
-        N > 0, the swarm's ``generations`` and ``refine_evaluations`` are for up to N and
-        (D / N)^2 times as many beyond (the swarm and CMA-ES learn a D-dimensional peak:
-        on a three-floor corridor drive's 17 parameters the budgets of 12 stopped in
-        another basin, 0.3 % off in the radii; docs/calibration.md)."""
+        N > 0, the swarm's ``generations``, ``refine_evaluations`` and
+        ``spread_evaluations`` are for up to N and (D / N)^2 times as many beyond (the
+        swarm and CMA-ES learn a D-dimensional peak: on a three-floor corridor drive's 17
+        parameters the budgets of 12 stopped in another basin, 0.3 % off in the radii;
+        docs/calibration.md)."""
         n = self.budget_parameters
         if n <= 0 or parameters <= n:
             return self
         scale = (parameters / n) ** 2
         return replace(self, generations=int(round(self.generations * scale)),
-                       refine_evaluations=int(round(self.refine_evaluations * scale)))
+                       refine_evaluations=int(round(self.refine_evaluations * scale)),
+                       spread_evaluations=int(round(self.spread_evaluations * scale)))
 
     @property
     def jackknife(self) -> bool:

@@ -46,7 +46,7 @@ from floorcal.calib.problem import (
     build_problem,
     scan_step_for,
 )
-from floorcal.calib.refine import refine_in_legs
+from floorcal.calib.refine import refine
 from floorcal.calib.search import swarm_search
 from floorcal.calib.stage import Progress, Run, Tally, TracePoint
 from floorcal.calib.time_offsets import OffsetScan, scan_offsets
@@ -371,15 +371,20 @@ class Calibrator:
             cs = replace(s, objective=name)
             refined = _Tracked(objective_for(refine_problem, cs)) if s.refine_evaluations else None
             candidates.append(_Candidate(cs, _Tracked(objective_for(problem, cs)), refined))
-        tally = Tally(self.progress, candidates[0].settings,
-                      len(candidates) * self._planned_evaluations(s, free.size,
-                                                                  len(space.floors)),
-                      start)  # fmt: skip
+        planned = self._planned_evaluations(s, free.size, len(space.floors))
+        tally = Tally(self.progress, candidates[0].settings, len(candidates) * planned, start)
         tally.lap("prepare")
         current = candidates[0]
         chosen: _Candidate | None = None
         try:
-            for current in candidates:
+            trigger: dict[str, Any] = {}
+            for k, current in enumerate(candidates):
+                if k == 1:
+                    trigger = self._alternative_needed(space, candidates[0], candidates[1])
+                    tally.done += 2
+                    if not trigger["needed"]:
+                        tally.total -= (len(candidates) - 1) * planned  # not run
+                        break
                 tally.settings = current.settings
                 for r in range(s.restarts):
                     self._run(free, current.searched, current.refined, r, tally, current.runs,
@@ -393,7 +398,8 @@ class Calibrator:
                                           parts=current.spread_parts)  # fmt: skip
                 current.spread = np.where(space.fixed, 0.0, spread)  # a fixed one's is 0
                 tally.lap("spread")
-            chosen, choice = self._choose(space, candidates)
+            ran = [c for c in candidates if c.spread is not None]
+            chosen, choice = self._choose(space, ran, trigger)
             s, x, spread = chosen.settings, chosen.x, chosen.spread
             tally.settings = s
             tally.stage = "checks"
@@ -464,17 +470,37 @@ class Calibrator:
         return int(np.clip(RESTART_BEAMS // beams, 1, MAX_AUTO_RESTARTS))
 
     @staticmethod
+    def _alternative_needed(
+        space: ParameterSpace, first: _Candidate, second: _Candidate
+    ) -> dict[str, Any]:  # fmt: skip
+        """Whether ``objective: auto`` runs its second objective (thinness) after the first
+        (crispness): when the first's result shows the mark of the contraction crispness
+        has on long drives, a parameter at a bound of its search range or a map that
+        the second objective rates below the nominal parameters' (two evaluations on
+        the refinement's scans). On the ten closed-room and three corridor sessions
+        crispness showed neither, and its spread was the smaller every time thinness
+        ran too (docs/calibration.md, "What the default does on its own")."""
+        assert first.x is not None
+        objective = second.refined if second.refined is not None else second.searched
+        at_result, at_nominal = map(float, objective(np.stack([first.x, space.nominal_point])))
+        at_bound = [name for name, *_ in space.at_bound(first.x)]
+        return {"needed": bool(at_bound) or at_result < at_nominal, "at_bound": at_bound,
+                "objective": second.settings.objective, "at_result": at_result,
+                "at_nominal": at_nominal}  # fmt: skip
+
+    @staticmethod
     def _choose(
-        space: ParameterSpace, candidates: list[_Candidate]
+        space: ParameterSpace, candidates: list[_Candidate], trigger: dict[str, Any]
     ) -> tuple[_Candidate, dict[str, Any]]:
         """The candidate to report, and why (calibration.json's ``objective_choice``).
 
-        One candidate: the objective the settings name. Of several (``objective: auto``):
-        the one with fewer parameters at a bound of their search range (an optimum the
-        bounds cut off is one the objective is biased towards: the contraction of long
-        drives, docs/calibration.md), then the one whose estimates agree best over the
-        half-samples of the drive: the smaller geometric mean, over the searched
-        parameters, of the spread as a fraction of the search range."""
+        One candidate: the objective the settings name, or with ``objective: auto`` the
+        first when ``trigger`` (:meth:`_alternative_needed`) found no reason to run the
+        second. Of several: the one with fewer parameters at a bound of their search
+        range (an optimum the bounds cut off is one the objective is biased towards: the
+        contraction of long drives, docs/calibration.md), then the one whose estimates
+        agree best over the half-samples of the drive: the smaller geometric mean, over
+        the searched parameters, of the spread as a fraction of the search range."""
         free = ~space.fixed
         figures = {}
         for c in candidates:
@@ -484,6 +510,14 @@ class Calibrator:
                 "at_bound": [name for name, *_ in space.at_bound(c.x)],
                 "spread_fraction": float(np.exp(np.mean(np.log(np.maximum(relative, 1e-12))))),
             }
+        if len(candidates) == 1 and trigger:
+            name, other = candidates[0].settings.objective, trigger["objective"]
+            why = (f"no parameter at a bound, and {other} rates its map above the nominal "
+                   f"parameters' too ({trigger['at_result']:.6g} against "
+                   f"{trigger['at_nominal']:.6g}): no sign of the contraction of long drives, "
+                   f"so {other} was not run")  # fmt: skip
+            return candidates[0], {"chosen": name, "by": "measurement", "candidates": figures,
+                                   "trigger": trigger, "reason": f"{name}: {why}"}
         if len(candidates) == 1:
             name = candidates[0].settings.objective
             return candidates[0], {"chosen": name, "by": "the settings", "candidates": figures,
@@ -498,10 +532,10 @@ class Calibrator:
                    f"range, {name}'s " + (", ".join(a["at_bound"]) or "none"))
         else:
             why = (f"its estimates agree more closely over half-samples of the drive: spread "
-                   f"{100 * a['spread_fraction']:.2g} % of the search ranges (geometric mean) "
-                   f"against {100 * b['spread_fraction']:.2g} % with {other}")
+                   f"{100 * a['spread_fraction']:.3g} % of the search ranges (geometric mean) "
+                   f"against {100 * b['spread_fraction']:.3g} % with {other}")
         return chosen, {"chosen": name, "by": "measurement", "candidates": figures,
-                        "reason": f"{name}: {why}"}
+                        "trigger": trigger, "reason": f"{name}: {why}"}
 
     @staticmethod
     def _other_objective(
@@ -740,9 +774,9 @@ class Calibrator:
         run = Run(result, personal_bests)
         runs.append(run)
         if refined is not None:
-            run.refinement = refine_in_legs(space, refined, result.u, s.refine_evaluations,
-                                            s.seed + restart, s.refine_sigma, restart=restart,
-                                            tally=tally)  # fmt: skip
+            run.refinement = refine(space, refined, result.u, s.refine_evaluations,
+                                    s.seed + restart, s.refine_sigma, restart=restart,
+                                    tally=tally)  # fmt: skip
             tally.lap("refine")
 
     @staticmethod

@@ -2,9 +2,8 @@
 
 :func:`refine` runs pycma (Hansen's implementation, with its default bound handling)
 in the unit cube of the bounds; the calibration runs it from the swarm's best over
-more scans, in legs (:func:`refine_in_legs`), and the jackknife
-(:mod:`floorcal.calib.jackknife`) from the result on each half-sample of the drive.
-pycma is imported on the first refinement only.
+more scans, and the jackknife (:mod:`floorcal.calib.jackknife`) from the result on
+each half-sample of the drive. pycma is imported on the first refinement only.
 """
 
 from __future__ import annotations
@@ -12,7 +11,6 @@ from __future__ import annotations
 import math
 import sys
 import warnings
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -23,10 +21,6 @@ from floorcal.calib.problem import SearchSpace
 from floorcal.calib.stage import StageResult, Tally, TracePoint
 
 STALL_EVALUATIONS = 300
-MIN_LEG_EVALUATIONS = STALL_EVALUATIONS  # a new leg needs at least this much budget left
-# A new leg starts below the best it starts from (its samples are around it), so it gets
-# longer to rise: stopped short after 300, on the corridor drive it gained 0.13 % in 2,000.
-LEG_STALL_EVALUATIONS = 3 * STALL_EVALUATIONS
 STALL_RISE = 1e-5
 """A refinement whose best rose by less than this fraction over its last STALL_EVALUATIONS
 evaluations stops: on the ten simulated sessions no session's worst wheel error moved by
@@ -47,8 +41,6 @@ def refine(
     stage: str = "refine",
     restart: int = 0,
     tally: Tally | None = None,
-    first_step: int = 0,
-    stall_evaluations: int = STALL_EVALUATIONS,
 ) -> StageResult:
     """Maximise ``objective`` with CMA-ES from ``u0`` in the unit cube of ``space``, with
     step ``sigma``: whole populations (each evaluated as one batch) while they fit in
@@ -56,7 +48,7 @@ def refine(
     the best rose by less than :data:`STALL_RISE` over the last
     :data:`STALL_EVALUATIONS` evaluations. Samples come from a generator seeded
     ``seed``. Every iteration is reported to ``tally`` as ``stage`` of restart
-    ``restart`` (numbered from ``first_step`` + 1), and its evaluations counted there.
+    ``restart``, and its evaluations counted there.
 
     With ``shape`` (a covariance of determinant 1, e.g. an earlier run's last) the
     search starts with that covariance: CMA-ES works on ``z`` with ``u = u0 + A z``
@@ -96,7 +88,7 @@ def refine(
     best_u, best = start, -math.inf
     trace: list[TracePoint] = []
     while used + es.popsize <= evaluations and not es.stop():
-        if until_stalled and _stalled(trace, stall_evaluations):
+        if until_stalled and _stalled(trace):
             break
         samples = np.array(es.ask())
         candidates = to_unit(samples)
@@ -110,56 +102,20 @@ def refine(
         finite = values[np.isfinite(values)]
         mean = float(finite.mean()) if finite.size else math.nan
         trace.append(TracePoint(stage, best, mean, base + used, space.from_unit(best_u)))
-        tally.report(stage, restart, first_step + len(trace), first_step + steps, best, mean,
-                     base + used)  # fmt: skip
+        tally.report(stage, restart, len(trace), steps, best, mean, base + used)
     tally.done += used
     return StageResult(best_u, best, used, trace, _last_shape(es, mix))
 
 
-def refine_in_legs(
-    space: SearchSpace, objective: Objective, u0: np.ndarray, evaluations: int, seed: int,
-    sigma: float, *, restart: int = 0, tally: Tally | None = None,
-) -> StageResult:  # fmt: skip
-    """:func:`refine` until it stalls, then again from its best with the first step
-    ``sigma`` (a new leg, seeded ``seed`` + 7919 k) while the budget ``evaluations``
-    lasts and each leg raises the best by more than :data:`STALL_RISE`: a CMA-ES that
-    stalled has shrunk its step in a long valley and may stop short of the peak (on a
-    600 s three-floor corridor drive, 0.3 % short in the radii; a second leg from there
-    reached the truth's basin). One result: the best point, every leg's evaluations and
-    trace, the shape of the leg that found the best."""
-    tally = Tally() if tally is None else tally
-    best = refine(space, objective, u0, evaluations, seed, sigma, restart=restart,
-                  tally=tally)  # fmt: skip
-    used, trace = best.evaluations, list(best.trace)
-    leg = 1
-    while evaluations - used >= MIN_LEG_EVALUATIONS:
-        more = refine(space, objective, best.u, evaluations - used, seed + 7919 * leg, sigma,
-                      restart=restart, tally=tally, first_step=len(trace),
-                      stall_evaluations=LEG_STALL_EVALUATIONS)  # fmt: skip
-        used += more.evaluations
-        # The trace carries the best so far over every leg (a leg starts from it).
-        so_far = space.from_unit(best.u)
-        trace += [t if t.best >= best.value else replace(t, best=best.value, x=so_far)
-                  for t in more.trace]  # fmt: skip
-        leg += 1
-        gained = more.value - best.value > STALL_RISE * abs(best.value)
-        if more.value > best.value:
-            best = more
-        if not gained:
-            break
-    return StageResult(best.u, best.value, used, trace, best.shape)
-
-
-def _stalled(trace: list[TracePoint], window: int = STALL_EVALUATIONS) -> bool:
-    """Whether the CMA-ES run of ``trace`` (its iterations so far) has stalled: its best
-    rose by less than STALL_RISE over its last ``window`` evaluations."""
+def _stalled(trace: list[TracePoint]) -> bool:
+    """Whether the CMA-ES run of ``trace`` (its iterations so far) has stalled."""
     if not trace:
         return False
     last = trace[-1]
-    if last.evaluations - trace[0].evaluations < window:
+    if last.evaluations - trace[0].evaluations < STALL_EVALUATIONS:
         return False
     back = next(t for t in reversed(trace)
-                if last.evaluations - t.evaluations >= window)  # fmt: skip
+                if last.evaluations - t.evaluations >= STALL_EVALUATIONS)  # fmt: skip
     return last.best - back.best < STALL_RISE * abs(last.best)
 
 

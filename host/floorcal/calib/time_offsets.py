@@ -66,8 +66,9 @@ class OffsetScan:
             lo, hi = self.bounds or (0.0, 0.0)
             return (f"{self.laser}: time offset found ({peak}); calibrated within "
                     f"[{1000 * lo:+.0f}, {1000 * hi:+.0f}] ms")  # fmt: skip
-        return (f"{self.laser}: no time offset found ({peak}, within {1000 * FOUND_OFFSET:.0f} "
-                f"ms or {100 * FOUND_GAIN:g} % of the stamps): its stamps are used as they are")
+        return (f"{self.laser}: no time offset found ({peak}; found needs a peak over "
+                f"{1000 * FOUND_OFFSET:.0f} ms from the stamps and a gain over "
+                f"{100 * FOUND_GAIN:g} %): its stamps are used as they are")
 
     def as_dict(self) -> dict[str, Any]:
         """calibration.json's ``time_offset_scan`` entry of the laser."""

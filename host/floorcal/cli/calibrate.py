@@ -37,7 +37,8 @@ def add_calibration_options(p: argparse.ArgumentParser) -> None:
         "--preset",
         choices=sorted(PRESETS),
         default=DEFAULT_PRESET,
-        help="'paper': the paper's settings exactly; 'default': the measured best "
+        help="'paper': the paper's settings exactly; 'default': the measured best, which "
+        "finds each laser's time offset and chooses crispness or thinness on its own "
         f"(default {DEFAULT_PRESET})",
     )
     p.add_argument("--seed", type=non_negative_int, help="optimiser seed (default 0)")
