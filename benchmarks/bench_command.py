@@ -40,7 +40,7 @@ DRIVER = r"""
 import json, resource, sys, time
 start = time.perf_counter()
 import floorcal.sim
-from floorcal.cli import calibrate, demo
+from floorcal.cli import calibrate
 from floorcal.cli.main import main
 from floorcal.log import mcap_io
 phases = {"start-up and imports": time.perf_counter() - start}
@@ -57,8 +57,7 @@ def timed(owner, attr, label):
 
 timed(mcap_io, "read_session", "reading the log")
 timed(floorcal.sim, "simulate", "simulating the drive")
-timed(calibrate, "write_results", "writing results")
-timed(demo, "write_results", "writing results")
+timed(calibrate, "write_results", "writing results")  # demo writes through calibrate's too
 if sys.argv[1] == "demo":
     from floorcal.classify.runtime import LogClassifier
     timed(LogClassifier, "classify_session", "classifying the floors")

@@ -13,9 +13,8 @@ import pytest
 
 from floorcal.calib.config import load_robot_config, settings_for
 from floorcal.calib.engine import (
+    AUTO_RESTARTS,
     FLAT_DROP,
-    MAX_AUTO_RESTARTS,
-    RESTART_BEAMS,
     Calibrator,
     Determination,
     _Candidate,
@@ -218,15 +217,14 @@ class _FixedObjective:
 # ---------------------------------------------------------------- restarts and warnings
 
 
-def test_restarts_follow_the_log_size(exact: Session) -> None:
+def test_restarts_follow_the_objective() -> None:
     config = load_robot_config(None)
-    problem = prepared(exact).refinement()
-    beams = len(problem.scans.ranges)
     settings = settings_for("default", config, QUICK)
     assert settings.restarts == 0
-    expected = int(np.clip(RESTART_BEAMS // beams, 1, MAX_AUTO_RESTARTS))
-    assert Calibrator(config, settings)._restarts(problem) == expected
-    assert Calibrator(config, replace(settings, restarts=2))._restarts(problem) == 2
+    auto = Calibrator(config, settings)
+    assert auto._restarts("thinness") == AUTO_RESTARTS["thinness"] == 3
+    assert auto._restarts("crispness") == 1 and auto._restarts("map_information") == 1
+    assert Calibrator(config, replace(settings, restarts=2))._restarts("thinness") == 2
 
 
 def _runs(space_free, ends: np.ndarray, values: list[float]) -> list[Run]:

@@ -155,11 +155,11 @@ MIN_BLOCKS = 3
 half-samples without those stretches have no scans on it to re-estimate its parameters
 from, so the jackknife's spread says nothing about how well the drive determines them."""
 
-RESTART_BEAMS = 400_000
-"""With ``restarts: 0``: a log's restarts are this many beams over its refinement's (a 350 s
-two-laser drive has 480,000: one restart; the real rover's 44 m one-laser drives 130,000:
-three), so that they cost about what one restart of the former does."""
-MAX_AUTO_RESTARTS = 3
+AUTO_RESTARTS = {"thinness": 3}
+"""With ``restarts: 0``, the restarts of each objective (1 for one not named): thinness,
+whose 20 cm line cells give it more than one peak on the long drives it is chosen for
+(both rover drives, every seed: docs/calibration.md), gets three, the best kept and their
+span in the spread; crispness's single run was honest on every simulated session."""
 
 FLAT_STEP = 0.1  # fraction of a parameter's search range probed either side of the result
 FLAT_DROP = 1e-3  # relative fall of the objective over FLAT_STEP below which it is flat
@@ -349,7 +349,7 @@ class Calibrator:
 
         ``objective: auto`` runs the stages with each objective of :data:`AUTO_OBJECTIVES`
         and keeps the result :meth:`_choose` prefers; ``restarts: 0`` runs as many as
-        :meth:`_restarts` gives for the log's size.
+        :meth:`_restarts` gives for each objective.
 
         Ctrl-C (KeyboardInterrupt) during the swarm, the refinement, the spread or the
         checks raises :class:`CalibrationInterrupted` with the result of the best
@@ -363,16 +363,16 @@ class Calibrator:
             raise ConfigError(all_fixed_message(self.config.source, problem.source))
         free = space.free
         refine_problem = problem.refinement()
-        s = replace(self.settings.for_parameters(free.size),
-                    restarts=self._restarts(refine_problem))
+        s = self.settings.for_parameters(free.size)
         names = AUTO_OBJECTIVES if s.objective == AUTO else (s.objective,)
         candidates = []
         for name in names:
-            cs = replace(s, objective=name)
+            cs = replace(s, objective=name, restarts=self._restarts(name))
             refined = _Tracked(objective_for(refine_problem, cs)) if s.refine_evaluations else None
             candidates.append(_Candidate(cs, _Tracked(objective_for(problem, cs)), refined))
-        planned = self._planned_evaluations(s, free.size, len(space.floors))
-        tally = Tally(self.progress, candidates[0].settings, len(candidates) * planned, start)
+        planned = [self._planned_evaluations(c.settings, free.size, len(space.floors))
+                   for c in candidates]  # fmt: skip
+        tally = Tally(self.progress, candidates[0].settings, sum(planned), start)
         tally.lap("prepare")
         current = candidates[0]
         chosen: _Candidate | None = None
@@ -383,10 +383,10 @@ class Calibrator:
                     trigger = self._alternative_needed(space, candidates[0], candidates[1])
                     tally.done += 2
                     if not trigger["needed"]:
-                        tally.total -= (len(candidates) - 1) * planned  # not run
+                        tally.total -= sum(planned[1:])  # not run
                         break
                 tally.settings = current.settings
-                for r in range(s.restarts):
+                for r in range(current.settings.restarts):
                     self._run(free, current.searched, current.refined, r, tally, current.runs,
                               current.settings)  # fmt: skip
                 best = int(np.argmax([run.result.value for run in current.runs]))
@@ -460,14 +460,12 @@ class Calibrator:
             **report,
         )
 
-    def _restarts(self, problem: Problem) -> int:
-        """The settings' restarts, or with ``restarts: 0`` as many as cost about one restart
-        of a 350 s two-laser drive (:data:`RESTART_BEAMS` beams of the refinement), at
-        least 1 and at most :data:`MAX_AUTO_RESTARTS`."""
+    def _restarts(self, objective: str) -> int:
+        """The settings' restarts, or with ``restarts: 0`` those of :data:`AUTO_RESTARTS`
+        for ``objective`` (1 for one it does not name)."""
         if self.settings.restarts > 0:
             return self.settings.restarts
-        beams = max(1, len(problem.scans.ranges))
-        return int(np.clip(RESTART_BEAMS // beams, 1, MAX_AUTO_RESTARTS))
+        return AUTO_RESTARTS.get(objective, 1)
 
     @staticmethod
     def _alternative_needed(
@@ -477,9 +475,9 @@ class Calibrator:
         (crispness): when the first's result shows the mark of the contraction crispness
         has on long drives, a parameter at a bound of its search range or a map that
         the second objective rates below the nominal parameters' (two evaluations on
-        the refinement's scans). On the ten closed-room and three corridor sessions
-        crispness showed neither, and its spread was the smaller every time thinness
-        ran too (docs/calibration.md, "What the default does on its own")."""
+        the refinement's scans). On the simulated closed-room and corridor sessions
+        crispness shows neither, and where thinness ran too its spread was the larger
+        (docs/calibration.md, "What the default does on its own")."""
         assert first.x is not None
         objective = second.refined if second.refined is not None else second.searched
         at_result, at_nominal = map(float, objective(np.stack([first.x, space.nominal_point])))
@@ -638,7 +636,7 @@ class Calibrator:
         objective has evaluated (the swarm's best too, evaluated on it), else the swarm's
         best; with that objective's value, no spread (NaN: unknown) and no checks. None
         if nothing was evaluated."""
-        s = self.settings
+        s = tally.settings  # the objective running: its restarts
         space = problem.space
         stage = tally.stage or "swarm"
         tally.lap(stage)
