@@ -184,33 +184,48 @@ def test_the_choice_prefers_no_bound_then_the_smaller_spread(exact: Session) -> 
     assert space.names[0] in choice["reason"] and "at a bound" in choice["reason"]
 
 
-def test_thinness_runs_when_crispness_ends_at_a_bound_or_below_the_nominal(
-    exact: Session,
-) -> None:
+def test_thinness_runs_when_crispness_shows_the_contractions_mark(exact: Session) -> None:
+    """Thinness runs after crispness when crispness's result is at a bound, scores below
+    the nominal by thinness, or thinness prefers a translation scale over 1 % longer."""
     problem = prepared(exact)
     space = problem.space
     settings = replace(problem.settings, objective="thinness")
-    thinness = _Candidate(settings, None, _FixedObjective([2.0, 1.0]))  # type: ignore[arg-type]
+
+    def thinness(at_result: float, at_nominal: float, shorter: float, longer: float):
+        values = _FixedObjective([at_result, at_nominal, shorter, longer])
+        return _Candidate(settings, None, values)  # type: ignore[arg-type]
+
     inside = _candidate(problem, "crispness", space.midpoint, 0.01 * space.width)
-    assert not Calibrator._alternative_needed(space, inside, thinness)["needed"]
+    calm = Calibrator._alternative_needed(space, inside, thinness(2.0, 1.0, 1.9, 1.9))
+    assert not calm["needed"] and calm["preferred_scale"] == pytest.approx(1.0)
     at_bound = space.midpoint.copy()
     at_bound[3] = space.upper[3]
     edge = _candidate(problem, "crispness", at_bound, 0.01 * space.width)
-    trigger = Calibrator._alternative_needed(space, edge, thinness)
+    trigger = Calibrator._alternative_needed(space, edge, thinness(2.0, 1.0, 1.9, 1.9))
     assert trigger["needed"] and trigger["at_bound"] == [space.names[3]]
-    below = _Candidate(settings, None, _FixedObjective([1.0, 2.0]))  # type: ignore[arg-type]
-    trigger = Calibrator._alternative_needed(space, inside, below)
-    assert trigger["needed"] and trigger["at_result"] < trigger["at_nominal"]
+    below = Calibrator._alternative_needed(space, inside, thinness(1.0, 2.0, 0.9, 0.9))
+    assert below["needed"] and below["at_result"] < below["at_nominal"]
+    # A parabola through (0.99, 1.9), (1, 2), (1.01, 2.05) peaks 1.5 % longer...
+    longer = Calibrator._alternative_needed(space, inside, thinness(2.0, 1.0, 1.9, 2.05))
+    assert longer["needed"] and longer["preferred_scale"] == pytest.approx(1.015)
+    # ...and one rising all the way counts as two probes (2 %) longer.
+    rising = Calibrator._alternative_needed(space, inside, thinness(2.0, 1.0, 1.9, 2.1))
+    assert rising["needed"] and rising["preferred_scale"] == pytest.approx(1.02)
+    # The mark decides the choice over a smaller spread.
+    chosen, choice = Calibrator._choose(space, [
+        _candidate(problem, "crispness", space.midpoint, 0.01 * space.width),
+        _candidate(problem, "thinness", space.midpoint, 0.02 * space.width)], rising)
+    assert chosen.settings.objective == "thinness" and "longer" in choice["reason"]
 
 
 class _FixedObjective:
-    """The values (at the result, at the nominal) an objective returns for two rows."""
+    """The values an objective returns, one a row, whatever the rows."""
 
     def __init__(self, values: list[float]) -> None:
         self.values = values
 
     def __call__(self, xs: np.ndarray) -> np.ndarray:
-        assert len(xs) == 2
+        assert len(xs) == len(self.values)
         return np.array(self.values)
 
 

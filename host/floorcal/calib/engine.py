@@ -166,6 +166,27 @@ FLAT_DROP = 1e-3  # relative fall of the objective over FLAT_STEP below which it
 HISTORY_MAPS = 8  # history entries (evenly spaced, and the last) whose I(m) is computed
 
 
+SCALE_PROBE = 0.01  # relative: the translation scale probed either side of a result
+TRIGGER_EVALUATIONS = 4  # of the look for the contraction's mark (Calibrator._alternative_needed)
+CONTRACTION = 0.01
+"""Thinness preferring a translation scale this much longer than crispness's result is the
+contraction's mark (on the rover's drives crispness peaks 2 % short of thinness along the
+nominal's scale; in the closed rooms thinness's own scale error is at most 0.4 %)."""
+
+
+def scaled(space: ParameterSpace, x: np.ndarray, k: float, floor: int | None = None) -> np.ndarray:
+    """``x`` with the translation scale of ``floor`` (every floor when None) times ``k``:
+    both radii times k and l = 1/B divided by it (the same turns, k times the travel)."""
+    out = np.array(x, dtype=np.float64)
+    floors = range(len(space.floors)) if floor is None else (floor,)
+    for f in floors:
+        at = f * len(WHEEL_KEYS)
+        for key in ("left_radius", "right_radius"):
+            out[at + WHEEL_KEYS.index(key)] *= k
+        out[at + WHEEL_KEYS.index("inv_separation")] /= k
+    return out
+
+
 def report_problem(problem: Problem) -> Problem:
     """The problem of the map every reported I(m) and picture is of (:data:`REPORT_SCAN_STEP`,
     :data:`REPORT_MAX_SCANS`)."""
@@ -372,7 +393,8 @@ class Calibrator:
             candidates.append(_Candidate(cs, _Tracked(objective_for(problem, cs)), refined))
         planned = [self._planned_evaluations(c.settings, free.size, len(space.floors))
                    for c in candidates]  # fmt: skip
-        tally = Tally(self.progress, candidates[0].settings, sum(planned), start)
+        probes = TRIGGER_EVALUATIONS if len(candidates) > 1 else 0
+        tally = Tally(self.progress, candidates[0].settings, sum(planned) + probes, start)
         tally.lap("prepare")
         current = candidates[0]
         chosen: _Candidate | None = None
@@ -381,7 +403,7 @@ class Calibrator:
             for k, current in enumerate(candidates):
                 if k == 1:
                     trigger = self._alternative_needed(space, candidates[0], candidates[1])
-                    tally.done += 2
+                    tally.done += TRIGGER_EVALUATIONS
                     if not trigger["needed"]:
                         tally.total -= sum(planned[1:])  # not run
                         break
@@ -473,18 +495,30 @@ class Calibrator:
     ) -> dict[str, Any]:  # fmt: skip
         """Whether ``objective: auto`` runs its second objective (thinness) after the first
         (crispness): when the first's result shows the mark of the contraction crispness
-        has on long drives, a parameter at a bound of its search range or a map that
-        the second objective rates below the nominal parameters' (two evaluations on
-        the refinement's scans). On the simulated closed-room and corridor sessions
-        crispness shows neither, and where thinness ran too its spread was the larger
-        (docs/calibration.md, "What the default does on its own")."""
+        has on long drives: a parameter at a bound of its search range, a map the second
+        objective rates below the nominal parameters', or a translation scale the second
+        prefers more than :data:`CONTRACTION` longer (a parabola through it at the
+        result's scale and :data:`SCALE_PROBE` either side, every floor's radii and
+        separation together). Four evaluations on the refinement's scans. On the
+        simulated closed-room and corridor sessions crispness shows none of these, and
+        where thinness ran too its spread was the larger (docs/calibration.md, "What the
+        default does on its own")."""
         assert first.x is not None
         objective = second.refined if second.refined is not None else second.searched
-        at_result, at_nominal = map(float, objective(np.stack([first.x, space.nominal_point])))
+        rows = [first.x, space.nominal_point,
+                *(scaled(space, first.x, k) for k in (1 - SCALE_PROBE, 1 + SCALE_PROBE))]
+        at_result, at_nominal, shorter, longer = map(float, objective(np.array(rows)))
+        # The parabola's peak, within 2 probes either side; no peak between the probes:
+        # 2 probes towards the higher side.
+        curvature = 2 * at_result - shorter - longer
+        side = 1.0 if longer > shorter else -1.0
+        step = (longer - shorter) / (2 * curvature) if curvature > 0 else 2 * side
+        prefers = 1 + SCALE_PROBE * float(np.clip(step, -2.0, 2.0))
         at_bound = [name for name, *_ in space.at_bound(first.x)]
-        return {"needed": bool(at_bound) or at_result < at_nominal, "at_bound": at_bound,
-                "objective": second.settings.objective, "at_result": at_result,
-                "at_nominal": at_nominal}  # fmt: skip
+        needed = bool(at_bound) or at_result < at_nominal or prefers - 1 > CONTRACTION
+        return {"needed": needed, "at_bound": at_bound, "objective": second.settings.objective,
+                "at_result": at_result, "at_nominal": at_nominal,
+                "preferred_scale": prefers}  # fmt: skip
 
     @staticmethod
     def _choose(
@@ -494,40 +528,49 @@ class Calibrator:
 
         One candidate: the objective the settings name, or with ``objective: auto`` the
         first when ``trigger`` (:meth:`_alternative_needed`) found no reason to run the
-        second. Of several: the one with fewer parameters at a bound of their search
-        range (an optimum the bounds cut off is one the objective is biased towards: the
-        contraction of long drives, docs/calibration.md), then the one whose estimates
+        second. Of several: the one with fewer marks of the contraction of long drives
+        (docs/calibration.md): parameters at a bound of their search range (an optimum
+        the bounds cut off is one the objective is biased towards), and for the first
+        a translation scale the second prefers more than :data:`CONTRACTION` longer;
+        then the one whose estimates
         agree best over the half-samples of the drive: the smaller geometric mean, over
         the searched parameters, of the spread as a fraction of the search range."""
         free = ~space.fixed
         figures = {}
-        for c in candidates:
+        for k, c in enumerate(candidates):
             assert c.x is not None and c.spread is not None
             relative = c.spread[free] / space.width[free]
+            marks = [f"{name} at a bound of its search range"
+                     for name, *_ in space.at_bound(c.x)]  # fmt: skip
+            if k == 0 and trigger.get("preferred_scale", 1.0) - 1 > CONTRACTION:
+                marks.append(f"{trigger['objective']} prefers a translation scale "
+                             f"{100 * (trigger['preferred_scale'] - 1):+.1f} % longer")
             figures[c.settings.objective] = {
                 "at_bound": [name for name, *_ in space.at_bound(c.x)],
+                "marks": marks,
                 "spread_fraction": float(np.exp(np.mean(np.log(np.maximum(relative, 1e-12))))),
             }
         if len(candidates) == 1 and trigger:
             name, other = candidates[0].settings.objective, trigger["objective"]
-            why = (f"no parameter at a bound, and {other} rates its map above the nominal "
+            why = (f"no parameter at a bound, {other} rates its map above the nominal "
                    f"parameters' too ({trigger['at_result']:.6g} against "
-                   f"{trigger['at_nominal']:.6g}): no sign of the contraction of long drives, "
-                   f"so {other} was not run")  # fmt: skip
+                   f"{trigger['at_nominal']:.6g}) and prefers a translation scale "
+                   f"{100 * (trigger['preferred_scale'] - 1):+.2f} % from it: no sign of the "
+                   f"contraction of long drives, so {other} was not run")  # fmt: skip
             return candidates[0], {"chosen": name, "by": "measurement", "candidates": figures,
                                    "trigger": trigger, "reason": f"{name}: {why}"}
         if len(candidates) == 1:
             name = candidates[0].settings.objective
             return candidates[0], {"chosen": name, "by": "the settings", "candidates": figures,
                                    "reason": f"{name}: the objective the settings name"}
-        ranked = sorted(candidates, key=lambda c: (len(figures[c.settings.objective]["at_bound"]),
+        ranked = sorted(candidates, key=lambda c: (len(figures[c.settings.objective]["marks"]),
                                                    figures[c.settings.objective]["spread_fraction"]))
         chosen, runner = ranked[0], ranked[1]
         a, b = (figures[c.settings.objective] for c in (chosen, runner))
         name, other = chosen.settings.objective, runner.settings.objective
-        if len(a["at_bound"]) < len(b["at_bound"]):
-            why = (f"{other}'s result has {', '.join(b['at_bound'])} at a bound of its search "
-                   f"range, {name}'s " + (", ".join(a["at_bound"]) or "none"))
+        if len(a["marks"]) < len(b["marks"]):
+            why = (f"{other}'s result shows the contraction's mark ({'; '.join(b['marks'])}), "
+                   f"{name}'s " + ("; ".join(a["marks"]) or "none"))
         else:
             why = (f"its estimates agree more closely over half-samples of the drive: spread "
                    f"{100 * a['spread_fraction']:.3g} % of the search ranges (geometric mean) "
@@ -725,24 +768,19 @@ class Calibrator:
         # Each floor's translation scale: both radii times k, the separation too (l / k),
         # k = 1 +- FLAT_STEP of the radii's range: the same turns, k times the travel.
         radius = [WHEEL_KEYS.index(k) for k in ("left_radius", "right_radius")]
-        inverse = WHEEL_KEYS.index("inv_separation")
-        scaled = []
+        scale_probes = []
         steps = []
         for f in range(len(space.floors)):
-            at = f * len(WHEEL_KEYS)
-            rows = [at + r for r in radius]
+            rows = [f * len(WHEEL_KEYS) + r for r in radius]
             step = float(FLAT_STEP * np.mean(width[rows]) / np.mean(x[rows]))
             steps.append(step)
-            for k in (1.0 - step, 1.0 + step):
-                p = x.copy()
-                p[rows] *= k
-                p[at + inverse] /= k
-                scaled.append(np.clip(p, space.lower, space.upper))
-        values = np.asarray(objective(np.array(probes + scaled))).reshape(-1, 2).max(axis=1)
+            scale_probes += [np.clip(scaled(space, x, k, f), space.lower, space.upper)
+                             for k in (1.0 - step, 1.0 + step)]  # fmt: skip
+        values = np.asarray(objective(np.array(probes + scale_probes))).reshape(-1, 2).max(axis=1)
         falls = value - values[:len(free)]
         scale_falls = value - values[len(free):]
         fall = dict(zip(free.tolist(), falls, strict=True))
-        tally.done += len(probes) + len(scaled)
+        tally.done += len(probes) + len(scale_probes)
         scale = abs(value) if value else 1.0
         out = {}
         for i, name in enumerate(space.names):
