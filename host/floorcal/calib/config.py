@@ -127,7 +127,8 @@ class CalibrationSettings:
     informants: int = 3
     generations: int = 40  # swarm evaluations, the initial one included
     asynchronous: bool = True  # SPSO-2011 as the reference (particles move one by one)
-    restarts: int = 1  # independent swarms (their spread joins the reported uncertainty); 0: auto
+    restarts: int = 1  # independent swarms (their spread joins the reported uncertainty);
+    # 0: one for crispness, three for thinness (floorcal.calib.engine.AUTO_RESTARTS)
     refine_evaluations: int = 0  # CMA-ES evaluations after the swarm; 0 = none (paper)
     # generations, refine_ and spread_evaluations are for this many searched parameters, (D / N)^2
     # times as many for D > N (CalibrationSettings.for_parameters); 0: as given (paper)
@@ -189,7 +190,7 @@ class CalibrationSettings:
             if getattr(self, key) < 1:
                 raise bad(key, "must be 1 or more")
         if self.restarts < 0:
-            raise bad("restarts", "must be 0 (as many as the log's size allows) or more")
+            raise bad("restarts", "must be 0 (one for crispness, three for thinness) or more")
         if self.spread_blocks < 2 or self.spread_blocks & (self.spread_blocks - 1):
             raise bad("spread_blocks", f"= {self.spread_blocks} must be a power of 2 (2, 4, 8, "
                       "16, ...): the jackknife's half-samples are balanced by a Hadamard matrix")
@@ -239,9 +240,10 @@ PRESETS: dict[str, CalibrationSettings] = {
     # Measured best (docs/calibration.md): each laser's time offset looked for over
     # +-0.3 s (three periods of a 10 Hz laser), the swarm over every 40th scan (80-160 a
     # laser), CMA-ES refinement over every 10th (350-700 a laser, never more often than
-    # every 2nd), every 2nd beam, the balanced half-sample jackknife's spread; all of it
-    # with crispness and with thinness, keeping the one the drive's evidence prefers, and
-    # restarts as many as the log's size allows.
+    # every 2nd), every 2nd beam, the balanced half-sample jackknife's spread, budgets
+    # for 12 parameters scaled beyond; all of it with crispness, then with thinness (three
+    # restarts) when crispness's result shows the contraction's mark, keeping the one
+    # the drive's evidence prefers.
     "default": CalibrationSettings(
         objective=AUTO,
         restarts=0,
