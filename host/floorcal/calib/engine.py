@@ -342,9 +342,11 @@ class Calibrator:
             probe = build_problem(session, config.with_time_offsets(
                 {j: (-width, width) for j in lasers}), s)  # fmt: skip
         first = AUTO_OBJECTIVES[0] if s.objective == AUTO else s.objective
+        space = probe.space
+        if space.fixed[:space.time_slice.start].all():  # all else fixed: nothing to calibrate
+            return config, []
         objective = objective_for(probe, replace(s, objective=first))
-        offsets = scan_offsets(objective, probe.space.nominal_point, probe.space.names, lasers,
-                               width)  # fmt: skip
+        offsets = scan_offsets(objective, space.nominal_point, space.names, lasers, width)
         found = {o.laser: o.bounds for o in offsets if o.bounds is not None}
         return (config.with_time_offsets(found) if found else config), offsets
 
