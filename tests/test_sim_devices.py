@@ -113,7 +113,10 @@ def test_record_simulated_drive_end_to_end(
         tt = truth.stamps - epoch
         k = np.abs(t[name][:, None] - tt[None, :]).argmin(axis=1)
         err = t[name] - tt[k]
-        settled = t[name] > t[name][0] + 1.0
+        # The laser's clock is mapped by the lower envelope of its arrivals, which needs an
+        # arrival with little delay to settle: on a host that takes CPU from this machine
+        # the first two seconds still held 7-10 ms (two full-suite runs), 4.5-5.5 ms after.
+        settled = t[name] > t[name][0] + 2.0
         assert np.percentile(np.abs(err[settled]), 95) < 0.008, name
         rec = np.nan_to_num(scans.ranges[:, :681], nan=-1, posinf=-1)
         ref = np.nan_to_num(np.round(truth.ranges[k] * 1000) / 1000, nan=-1, posinf=-1)
