@@ -168,7 +168,7 @@ HISTORY_MAPS = 8  # history entries (evenly spaced, and the last) whose I(m) is 
 
 SCALE_PROBE = 0.01  # relative: the translation scale probed either side of a result
 TRIGGER_EVALUATIONS = 4  # of the look for the contraction's mark (Calibrator._alternative_needed)
-CONTRACTION = 0.01
+SCALE_SHORTFALL = 0.01
 """Thinness preferring a translation scale this much longer than crispness's result is the
 contraction's mark (on the rover's drives crispness peaks 2 % short of thinness along the
 nominal's scale; in the closed rooms thinness's own scale error is at most 0.4 %)."""
@@ -313,8 +313,8 @@ class Calibrator:
         """The search stage's problem, with a warning per floor whose motion leaves
         parameters unobservable."""
         config, offsets = self._time_offsets(session)
-        problem = build_problem(session, config, self.settings)
-        problem.time_offset_scans = tuple(offsets)
+        problem = replace(build_problem(session, config, self.settings),
+                          time_offset_scans=tuple(offsets))
         space = problem.space
         motion = summarise_motion(problem.wheel_stamps, problem.dphi, problem.floor_of_interval,
                                   space.floors, space.wheel_params(space.midpoint))  # fmt: skip
@@ -409,19 +409,7 @@ class Calibrator:
                     if not trigger["needed"]:
                         tally.total -= sum(planned[1:])  # not run
                         break
-                tally.settings = current.settings
-                for r in range(current.settings.restarts):
-                    self._run(free, current.searched, current.refined, r, tally, current.runs,
-                              current.settings)  # fmt: skip
-                best = int(np.argmax([run.result.value for run in current.runs]))
-                current.x = free.from_unit(current.runs[best].result.u)
-                tally.stage = "spread"
-                spread = parameter_spread(refine_problem, current.runs, current.x,
-                                          current.settings, tally,
-                                          traces=current.spread_traces,
-                                          parts=current.spread_parts)  # fmt: skip
-                current.spread = np.where(space.fixed, 0.0, spread)  # a fixed one's is 0
-                tally.lap("spread")
+                self._run_candidate(current, refine_problem, tally)
             ran = [c for c in candidates if c.spread is not None]
             chosen, choice = self._choose(space, ran, trigger)
             s, x, spread = chosen.settings, chosen.x, chosen.spread
@@ -435,9 +423,12 @@ class Calibrator:
             determination = self._determination(space, final, x, float(values[0]), spread,
                                                 {name for name, *_ in at_bound}, tally,
                                                 self._floor_blocks(refine_problem))  # fmt: skip
-            other = self._other_objective(refine_problem, s, candidates, chosen)
-            other_values = other(np.stack([x, nominal]))
-            tally.done += 2
+            if trigger and chosen is candidates[0]:  # the look for the mark evaluated them
+                other_values = [trigger["at_result"], trigger["at_nominal"]]
+            else:
+                other = self._other_objective(refine_problem, s, candidates, chosen)
+                other_values = other(np.stack([x, nominal]))
+                tally.done += 2
         except KeyboardInterrupt:
             done = chosen or next((c for c in candidates if c.spread is not None), current)
             result = self._interrupted(problem, done.searched, done.refined, done.runs,
@@ -484,6 +475,22 @@ class Calibrator:
             **report,
         )
 
+    def _run_candidate(self, c: _Candidate, refine_problem: Problem, tally: Tally) -> None:
+        """The restarts of ``c``'s objective (swarm, then refinement), its best point, then
+        the spread of the refinement's problem ``refine_problem``, into ``c``."""
+        space = refine_problem.space
+        free = space.free
+        tally.settings = c.settings
+        for r in range(c.settings.restarts):
+            self._run(free, c.searched, c.refined, r, tally, c.runs, c.settings)
+        best = int(np.argmax([run.result.value for run in c.runs]))
+        c.x = free.from_unit(c.runs[best].result.u)
+        tally.stage = "spread"
+        spread = parameter_spread(refine_problem, c.runs, c.x, c.settings, tally,
+                                  traces=c.spread_traces, parts=c.spread_parts)  # fmt: skip
+        c.spread = np.where(space.fixed, 0.0, spread)  # a fixed parameter's is 0 exactly
+        tally.lap("spread")
+
     def _restarts(self, objective: str) -> int:
         """The settings' restarts, or with ``restarts: 0`` those of :data:`AUTO_RESTARTS`
         for ``objective`` (1 for one it does not name)."""
@@ -499,7 +506,7 @@ class Calibrator:
         (crispness): when the first's result shows the mark of the contraction crispness
         has on long drives: a parameter at a bound of its search range, a map the second
         objective rates below the nominal parameters', or a translation scale the second
-        prefers more than :data:`CONTRACTION` longer (a parabola through it at the
+        prefers more than :data:`SCALE_SHORTFALL` longer (a parabola through it at the
         result's scale and :data:`SCALE_PROBE` either side, every floor's radii and
         separation together). Four evaluations on the refinement's scans. On the
         simulated closed-room and corridor sessions crispness shows none of these, and
@@ -517,7 +524,7 @@ class Calibrator:
         step = (longer - shorter) / (2 * curvature) if curvature > 0 else 2 * side
         prefers = 1 + SCALE_PROBE * float(np.clip(step, -2.0, 2.0))
         at_bound = [name for name, *_ in space.at_bound(first.x)]
-        needed = bool(at_bound) or at_result < at_nominal or prefers - 1 > CONTRACTION
+        needed = bool(at_bound) or at_result < at_nominal or prefers - 1 > SCALE_SHORTFALL
         return {"needed": needed, "at_bound": at_bound, "objective": second.settings.objective,
                 "at_result": at_result, "at_nominal": at_nominal,
                 "preferred_scale": prefers}  # fmt: skip
@@ -533,7 +540,7 @@ class Calibrator:
         second. Of several: the one with fewer marks of the contraction of long drives
         (docs/calibration.md): parameters at a bound of their search range (an optimum
         the bounds cut off is one the objective is biased towards), and for the first
-        a translation scale the second prefers more than :data:`CONTRACTION` longer;
+        a translation scale the second prefers more than :data:`SCALE_SHORTFALL` longer;
         then the one whose estimates
         agree best over the half-samples of the drive: the smaller geometric mean, over
         the searched parameters, of the spread as a fraction of the search range."""
@@ -542,13 +549,13 @@ class Calibrator:
         for k, c in enumerate(candidates):
             assert c.x is not None and c.spread is not None
             relative = c.spread[free] / space.width[free]
-            marks = [f"{name} at a bound of its search range"
-                     for name, *_ in space.at_bound(c.x)]  # fmt: skip
-            if k == 0 and trigger.get("preferred_scale", 1.0) - 1 > CONTRACTION:
+            at_bound = [name for name, *_ in space.at_bound(c.x)]
+            marks = [f"{name} at a bound of its search range" for name in at_bound]
+            if k == 0 and trigger.get("preferred_scale", 1.0) - 1 > SCALE_SHORTFALL:
                 marks.append(f"{trigger['objective']} prefers a translation scale "
                              f"{100 * (trigger['preferred_scale'] - 1):+.1f} % longer")
             figures[c.settings.objective] = {
-                "at_bound": [name for name, *_ in space.at_bound(c.x)],
+                "at_bound": at_bound,
                 "marks": marks,
                 "spread_fraction": float(np.exp(np.mean(np.log(np.maximum(relative, 1e-12))))),
             }
